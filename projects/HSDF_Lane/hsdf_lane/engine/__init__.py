@@ -1,0 +1,4 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+from .mmengine_compat import LaneDistributedDataParallel, apply_mmengine_compat
+
+__all__ = ['LaneDistributedDataParallel', 'apply_mmengine_compat']

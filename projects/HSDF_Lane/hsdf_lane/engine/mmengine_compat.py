@@ -1,0 +1,113 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Work-arounds for two measured breakages of mmengine 0.10.7 with torch >= 2.6.
+
+Importing the plugin applies both (idempotently) through :func:`apply_mmengine_compat`.
+
+1. **Checkpoint loading.** torch >= 2.6 defaults ``torch.load(weights_only=True)``; mmengine's
+   local-file loader then fails on its own checkpoints, whose message hub holds
+   ``HistoryBuffer`` objects and NumPy arrays. We replace mmengine's loader for local paths
+   (``CheckpointLoader`` scheme ``''``; it serves ``load_from``, ``resume`` and
+   ``load_checkpoint``) with one that **keeps ``weights_only=True``** and allow-lists exactly
+   the classes mmengine writes into a checkpoint (``HistoryBuffer``, NumPy array
+   reconstruction and dtypes). A plain state dict therefore loads as before, and a full
+   training state resumes without ever unpickling arbitrary code. A checkpoint that needs
+   any other class is refused with an error naming it; set the environment variable
+   ``HSDF_LANE_TRUST_CHECKPOINTS=1`` to load such a file with ``weights_only=False``, which
+   runs the file's pickled code: only do it for files you trust.
+2. **CPU distributed training.** With ``torchrun`` + ``backend='gloo'`` on a machine without
+   CUDA, mmengine calls ``torch.cuda.set_device`` and passes ``device_ids`` to
+   ``DistributedDataParallel``. We initialise the process group without touching CUDA when
+   CUDA is unavailable, and register :class:`LaneDistributedDataParallel`, which drops
+   ``device_ids`` for CPU modules; it is also installed as the Runner's default DDP wrapper.
+"""
+import os
+import os.path as osp
+from typing import Any, List, Optional
+
+import numpy as np
+import torch
+import torch.distributed as torch_dist
+from mmengine.dist import utils as dist_utils
+from mmengine.logging.history_buffer import HistoryBuffer
+from mmengine.model import MMDistributedDataParallel
+from mmengine.runner import checkpoint as mm_checkpoint
+from mmengine.runner import runner as mm_runner
+
+from ..registry import MODEL_WRAPPERS
+
+TRUST_ENV = 'HSDF_LANE_TRUST_CHECKPOINTS'
+_ORIGINAL_INIT_DIST_PYTORCH = dist_utils._init_dist_pytorch
+
+
+def checkpoint_safe_globals() -> List[Any]:
+    """The classes and functions an mmengine checkpoint may contain besides tensors."""
+    multiarray = getattr(np, '_core', np.core).multiarray
+    dtype_classes = [type(np.dtype(name)) for name in (
+        'bool', 'int8', 'int16', 'int32', 'int64', 'uint8', 'uint16', 'uint32', 'uint64',
+        'float16', 'float32', 'float64', 'complex64', 'complex128')]
+    return [HistoryBuffer, np.ndarray, np.dtype, multiarray._reconstruct, multiarray.scalar,
+            *dtype_classes]
+
+
+def load_local_checkpoint(filename: str, map_location: Optional[Any] = None) -> Any:
+    """mmengine's local checkpoint loader, safe under torch's ``weights_only`` default.
+
+    Args:
+        filename (str): path of a local checkpoint file.
+        map_location (optional): as in :func:`torch.load`.
+
+    Returns:
+        The unpickled checkpoint (a state dict or mmengine's checkpoint dict).
+    """
+    filename = osp.expanduser(filename)
+    if not osp.isfile(filename):
+        raise FileNotFoundError(f'{filename} can not be found.')
+    if os.environ.get(TRUST_ENV) == '1':
+        return torch.load(filename, map_location=map_location, weights_only=False)
+    try:
+        with torch.serialization.safe_globals(checkpoint_safe_globals()):
+            return torch.load(filename, map_location=map_location, weights_only=True)
+    except Exception as err:  # torch raises UnpicklingError wrapped in several types
+        if 'weights_only' not in str(err) and 'Unsupported global' not in str(err):
+            raise
+        raise RuntimeError(
+            f'Refusing to unpickle {filename}: it contains objects outside the allow-list of '
+            f'mmengine checkpoint classes ({str(err).splitlines()[0]}). If you trust this '
+            f'file, set {TRUST_ENV}=1 to load it with weights_only=False (this runs code '
+            'stored in the file).') from None
+
+
+def _init_dist_pytorch(backend: str, init_backend: str = 'torch', **kwargs) -> None:
+    """mmengine's torchrun initialisation without CUDA calls on CPU-only machines."""
+    if torch.cuda.is_available() or init_backend != 'torch':
+        _ORIGINAL_INIT_DIST_PYTORCH(backend, init_backend=init_backend, **kwargs)
+        return
+    if backend != 'gloo':
+        raise RuntimeError(f'CUDA is not available: distributed backend {backend!r} cannot '
+                           "run on CPU; set env_cfg.dist_cfg.backend='gloo'")
+    torch_dist.init_process_group(backend=backend, **kwargs)
+
+
+@MODEL_WRAPPERS.register_module()
+class LaneDistributedDataParallel(MMDistributedDataParallel):
+    """``MMDistributedDataParallel`` that also wraps CPU modules (gloo).
+
+    ``DistributedDataParallel`` rejects ``device_ids``/``output_device`` for CPU modules, and
+    mmengine's Runner always passes ``device_ids``; they are dropped when the module's
+    parameters live on the CPU.
+    """
+
+    def __init__(self, module: torch.nn.Module, **kwargs) -> None:
+        first = next(module.parameters(), None)
+        if first is None or first.device.type == 'cpu':
+            kwargs.pop('device_ids', None)
+            kwargs.pop('output_device', None)
+        super().__init__(module=module, **kwargs)
+
+
+def apply_mmengine_compat() -> None:
+    """Install both work-arounds (safe to call more than once)."""
+    mm_checkpoint.CheckpointLoader.register_scheme(prefixes='', loader=load_local_checkpoint,
+                                                   force=True)
+    dist_utils._init_dist_pytorch = _init_dist_pytorch
+    mm_runner.MMDistributedDataParallel = LaneDistributedDataParallel
