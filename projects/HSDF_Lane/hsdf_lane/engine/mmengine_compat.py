@@ -9,7 +9,7 @@ Importing the plugin applies both (idempotently) through :func:`apply_mmengine_c
    (``CheckpointLoader`` scheme ``''``; it serves ``load_from``, ``resume`` and
    ``load_checkpoint``) with one that **keeps ``weights_only=True``** and allow-lists exactly
    the classes mmengine writes into a checkpoint (``HistoryBuffer``, NumPy array
-   reconstruction and dtypes). A plain state dict therefore loads as before, and a full
+   reconstruction and dtypes, and ``getattr``, see :func:`checkpoint_safe_globals`). A plain state dict therefore loads as before, and a full
    training state resumes without ever unpickling arbitrary code. A checkpoint that needs
    any other class is refused with an error naming it; set the environment variable
    ``HSDF_LANE_TRUST_CHECKPOINTS=1`` to load such a file with ``weights_only=False``, which
@@ -41,12 +41,18 @@ _ORIGINAL_INIT_DIST_PYTORCH = dist_utils._init_dist_pytorch
 
 def checkpoint_safe_globals() -> List[Any]:
     """The classes and functions an mmengine checkpoint may contain besides tensors."""
-    multiarray = getattr(np, '_core', np.core).multiarray
+    try:  # NumPy >= 2 moved the pickled helpers to numpy._core
+        from numpy._core import multiarray
+    except ImportError:
+        from numpy.core import multiarray
     dtype_classes = [type(np.dtype(name)) for name in (
         'bool', 'int8', 'int16', 'int32', 'int64', 'uint8', 'uint16', 'uint32', 'uint64',
         'float16', 'float32', 'float64', 'complex64', 'complex128')]
+    # HistoryBuffer pickles its statistics methods as getattr(HistoryBuffer, 'min'). Allowing
+    # getattr is safe here: the weights-only unpickler only *calls* allow-listed callables, so
+    # an attribute fetched from an allow-listed class can be stored but never invoked.
     return [HistoryBuffer, np.ndarray, np.dtype, multiarray._reconstruct, multiarray.scalar,
-            *dtype_classes]
+            getattr, *dtype_classes]
 
 
 def load_local_checkpoint(filename: str, map_location: Optional[Any] = None) -> Any:

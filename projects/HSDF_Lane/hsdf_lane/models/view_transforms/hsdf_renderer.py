@@ -79,6 +79,28 @@ class HSDFRenderer(nn.Module):
         tau0 = self.tau0.float().clamp(min=self.min_tau)
         return tau0 * relative_span.float().clamp(*self.tau_clip)
 
+    def render_height(self, hsdf: Tensor, z: Tensor, sample_mask: Tensor,
+                      relative_span: Tensor) -> Tuple[Tensor, Tensor, Tensor]:
+        """Weights (eq. 6) and the height map (eq. 8 + the residual 3x3 refinement).
+
+        Args:
+            hsdf (Tensor): (B, N, H, W) predicted s.
+            z (Tensor): (N, H, W) sample heights.
+            sample_mask (Tensor): (N, H, W) bool valid slots.
+            relative_span (Tensor): (H, W) (z_max - z_min) / delta_z.
+
+        Returns:
+            tuple[Tensor, Tensor, Tensor]: ``height`` (B, 1, H, W), ``height_raw``
+            (B, 1, H, W) and ``weights`` (B, N, H, W), all float32.
+        """
+        with torch.autocast(device_type=hsdf.device.type, enabled=False):
+            hsdf32 = hsdf.float()
+            logits = -hsdf32.abs() / self.temperature(relative_span)
+            weights = torch.softmax(logits.masked_fill(~sample_mask, float('-inf')), dim=1)
+            height_raw = (weights * (z.float() - hsdf32)).sum(dim=1, keepdim=True)
+            height = height_raw + self.height_smooth(height_raw)
+        return height, height_raw, weights
+
     def forward(self, hsdf: Tensor, z: Tensor, sample_mask: Tensor, volume: Tensor,
                 relative_span: Tensor) -> Dict[str, Tensor]:
         """Render the height map and the HSDF feature.
@@ -106,15 +128,9 @@ class HSDFRenderer(nn.Module):
                 or tuple(volume.shape[2:]) != tuple(z.shape)):
             raise ValueError(f'volume must have shape (B, C, {", ".join(map(str, z.shape))}) '
                              f'with B = {hsdf.shape[0]}, got {tuple(volume.shape)}')
+        height, height_raw, weights = self.render_height(hsdf, z, sample_mask, relative_span)
         with torch.autocast(device_type=hsdf.device.type, enabled=False):
-            hsdf32 = hsdf.float()
-            tau = self.temperature(relative_span)
-            logits = -hsdf32.abs() / tau
-            logits = logits.masked_fill(~sample_mask, float('-inf'))
-            weights = torch.softmax(logits, dim=1)
-            height_raw = (weights * (z.float() - hsdf32)).sum(dim=1, keepdim=True)
             features_raw = torch.einsum('bnhw,bcnhw->bchw', weights, volume.float())
-            height = height_raw + self.height_smooth(height_raw)
         features = features_raw.to(volume.dtype)
         features = features + self.feature_smooth(features)
         return dict(height=height, height_raw=height_raw, features=features,

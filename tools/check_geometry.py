@@ -1,0 +1,121 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Build the HSDF geometry core from a config and check it on analytic road surfaces.
+
+For each analytic surface h(x, y) the exact field s = z - h is rendered with the configured
+sampler and renderer (eq. 6-8); the rendered height map must reproduce h. The hard read-out
+``z_k`` of the sample nearest to the surface is printed beside it to show what the continuous
+residual of eq. 8 buys. Finally the whole view transform runs once on a random feature map
+seen by a Waymo-like camera, and the output shapes and time are printed.
+
+Usage:
+    python tools/check_geometry.py configs/hsdf_lane/hsdf-geometry_openlane-grid.py
+"""
+import argparse
+import math
+import time
+
+import torch
+from mmengine.config import Config, DictAction
+from mmengine.registry import init_default_scope
+
+from projects.HSDF_Lane.hsdf_lane.models.view_transforms.hsdf_view_transform import \
+    oracle_hsdf
+from projects.HSDF_Lane.hsdf_lane.registry import MODELS
+
+
+def parse_args() -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('config', help='config with `view_transform` or `model.view_transform`')
+    parser.add_argument('--cfg-options', nargs='+', action=DictAction, help='config overrides')
+    parser.add_argument('--tolerance', type=float, default=1e-3,
+                        help='maximum allowed rendering error in metres')
+    return parser.parse_args()
+
+
+def view_transform_cfg(cfg: Config) -> dict:
+    """The view-transform config, with the model's grid pushed down for detector configs."""
+    if 'view_transform' in cfg:
+        return cfg.view_transform
+    model = cfg.model
+    vt_cfg = model.view_transform
+    vt_cfg.sampler.setdefault('bev_grid', model.bev_grid)
+    vt_cfg.sampler.setdefault('input_size', model.input_size)
+    return vt_cfg
+
+
+def analytic_surfaces(lateral: torch.Tensor, forward: torch.Tensor) -> dict:
+    """Road surfaces inside the +-5 deg wedge: grade, crest, dip with camber, S-profile."""
+    return {
+        'flat': torch.zeros_like(forward),
+        'grade +4%': 0.04 * forward,
+        'crest': 1.6 * torch.exp(-((forward - 60.0) / 18.0)**2) - 0.2,
+        'dip + camber': -1.2 * torch.exp(-((forward - 45.0) / 15.0)**2) + 0.02 * lateral.abs(),
+        'S-profile': 0.9 * torch.sin(forward / 16.0) * (forward / 103.0) + 0.01 * lateral,
+    }
+
+
+def forward_camera(batch: int, input_size, height: float = 2.1, pitch_deg: float = 1.0):
+    """A Waymo-like front camera (height 2.1 m, slight downward pitch)."""
+    pitch = math.radians(pitch_deg)
+    level = torch.tensor([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # ground -> OpenCV axes
+    tilt = torch.tensor([[1.0, 0, 0], [0, math.cos(pitch), -math.sin(pitch)],
+                         [0, math.sin(pitch), math.cos(pitch)]])
+    ground2cam = torch.eye(4)
+    ground2cam[:3, :3] = tilt @ level
+    ground2cam[:3, 3] = tilt @ torch.tensor([0.0, height, 0.0])
+    in_h, in_w = input_size
+    focal = 1.05 * in_w
+    intrinsic = torch.tensor([[focal, 0, in_w / 2], [0, focal, in_h / 2], [0, 0, 1.0]])
+    return intrinsic.expand(batch, 3, 3).clone(), ground2cam.expand(batch, 4, 4).clone()
+
+
+def main() -> None:
+    args = parse_args()
+    cfg = Config.fromfile(args.config)
+    if args.cfg_options:
+        cfg.merge_from_dict(args.cfg_options)
+    init_default_scope(cfg.get('default_scope', 'mmdet3d'))
+    view_transform = MODELS.build(view_transform_cfg(cfg)).eval()
+    sampler, renderer = view_transform.sampler, view_transform.renderer
+    mask = sampler.sample_mask
+    print(f'sampler: {sampler.extra_repr()}')
+    print(f'grid {sampler.grid.shape}, slots {mask.numel()}, valid {int(mask.sum())} '
+          f'({100.0 * mask.float().mean():.1f}%)')
+
+    lateral, forward = sampler.points[0, ..., 0], sampler.points[0, ..., 1]
+    worst = 0.0
+    print(f'{"surface":<14} {"rendered max|err| m":>20} {"mean":>10} '
+          f'{"nearest-sample max|err| m":>26}')
+    with torch.no_grad():
+        for name, surface in analytic_surfaces(lateral, forward).items():
+            surface = surface[None, None]
+            hsdf = oracle_hsdf(sampler.z_samples, surface).masked_fill(~mask, 0.0)
+            height, _, _ = renderer.render_height(hsdf, sampler.z_samples, mask,
+                                                  sampler.relative_span)
+            error = (height - surface).abs()
+            nearest = hsdf.abs().masked_fill(~mask, float('inf')).argmin(1, keepdim=True)
+            hard = sampler.z_samples[None].expand_as(hsdf).gather(1, nearest)
+            hard_error = (hard - surface).abs().max().item()
+            worst = max(worst, error.max().item())
+            print(f'{name:<14} {error.max().item():>20.2e} {error.mean().item():>10.2e} '
+                  f'{hard_error:>26.3f}')
+
+        in_h, in_w = sampler.input_size
+        feat = torch.randn(1, view_transform.field.in_channels, math.ceil(in_h / 16),
+                           math.ceil(in_w / 16))
+        intrinsic, ground2cam = forward_camera(1, sampler.input_size)
+        start = time.perf_counter()
+        outputs = view_transform(feat, intrinsic, ground2cam)
+        seconds = time.perf_counter() - start
+    print(f'view transform on a {tuple(feat.shape)} feature map: height '
+          f'{tuple(outputs["height"].shape)}, features {tuple(outputs["features"].shape)}, '
+          f'hsdf {tuple(outputs["hsdf"].shape)}, in-image samples '
+          f'{100.0 * outputs["in_image"].float().mean():.1f}%, {seconds:.2f} s')
+    status = 'OK' if worst <= args.tolerance else 'FAILED'
+    print(f'{status}: worst rendering error {worst:.2e} m (tolerance {args.tolerance:.0e} m)')
+    if status != 'OK':
+        raise SystemExit(1)
+
+
+if __name__ == '__main__':
+    main()
