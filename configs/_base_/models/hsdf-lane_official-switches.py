@@ -1,0 +1,11 @@
+# The official code's behaviour where it differs from the paper (OFFICIAL_IMPLEMENTATION.md 8),
+# needed to load the released checkpoints and reproduce their numbers. Inherit it last.
+model = dict(
+    view_transform=dict(
+        sampler=dict(placement='fixed_spacing', projection_convention='official'),
+        renderer=dict(learnable_tau=False),
+        loss_eikonal=dict(reduction='pair_mean')),
+    heatmap_head=dict(grad_scale=0.2),
+    lspe=dict(geo_encoding='learned', detach_heatmap=True),
+    transformer=dict(projection_convention='official'),
+    post_processor=dict(row_coordinate='top_edge'))

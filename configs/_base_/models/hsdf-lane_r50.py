@@ -1,0 +1,78 @@
+# HSDF-Lane base model (paper Sec. 3, supplement S1): ResNet-50 up to layer3 (C4, 1024 channels,
+# stride 16), HSDF view transform, lane heatmap + LSPE, a 2-layer height-guided deformable
+# transformer, the BEV lane head and the 2D auxiliary head (training only).
+# Paper-faithful switches (see the README): LSPE p_geo from the height map, heatmap not detached,
+# no x0.2 gradient scale, cell-centre rows in post-processing. The *_official experiment configs
+# flip them to reproduce the released checkpoints. Loss details the paper omits follow the
+# official code (BCE pos_weight 10 + IoU, hinge push-pull, offset normalised by all pixels).
+# The grid and the input size come from the experiment config (configs/_base_/bev_geometry.py).
+_base_ = ['./hsdf-view-transform.py']
+embed_dims = 1024
+model = dict(
+    type='HSDFLane',
+    bev_grid=None,
+    input_size=None,
+    data_preprocessor=dict(
+        type='LaneDataPreprocessor', mean=[123.675, 116.28, 103.53], std=[58.395, 57.12, 57.375],
+        bgr_to_rgb=True),
+    backbone=dict(
+        type='mmdet.ResNet',
+        depth=50,
+        num_stages=3,
+        strides=(1, 2, 2),
+        dilations=(1, 1, 1),
+        out_indices=(2, ),
+        frozen_stages=-1,
+        norm_cfg=dict(type='BN', requires_grad=True),
+        norm_eval=False,
+        style='pytorch',
+        # ImageNet weights: nothing is downloaded by default (no network on the build machines).
+        # Pass e.g. --cfg-options model.backbone.init_cfg.type=Pretrained
+        # model.backbone.init_cfg.checkpoint=torchvision://resnet50 (or a local .pth file).
+        init_cfg=None),
+    hsdf_feature_level=0,
+    view_transform={{_base_.view_transform}},
+    heatmap_head=dict(
+        type='LaneHeatmapHead',
+        in_channels=embed_dims,
+        feat_channels=256,
+        grad_scale=1.0,
+        loss_heatmap=dict(type='mmdet.GaussianFocalLoss', alpha=2.0, gamma=4.0,
+                          loss_weight=5.0)),
+    lspe=dict(type='LSPE', embed_dims=embed_dims, geo_encoding='height', detach_heatmap=False),
+    transformer=dict(
+        type='HeightGuidedTransformer',
+        embed_dims=embed_dims,
+        num_layers=2,
+        projection_convention='paper',
+        layer_cfg=dict(
+            type='HeightGuidedTransformerLayer',
+            feedforward_channels=embed_dims,
+            num_levels=1,
+            self_attn_heads=8,
+            self_attn_points=8,
+            cross_attn_heads=4,
+            cross_attn_points=4,
+            attn_dropout=0.1)),
+    lane_head=dict(
+        type='BEVLaneHead',
+        in_channels=embed_dims,
+        upsample_first=True,
+        embedding_channels=2,
+        loss_seg=dict(type='LaneSegLoss', pos_weight=10.0, loss_weight=5.0),
+        loss_embedding=dict(type='LanePushPullLoss', pull_margin=1.0, push_margin=10.0,
+                            loss_weight=1.0),
+        loss_offset=dict(type='LaneOffsetLoss', normalize='all_pixels', loss_weight=60.0)),
+    aux_head_2d=dict(
+        type='ImageLaneAuxHead',
+        in_channels=embed_dims,
+        output_size=(144, 256),
+        loss_seg=dict(type='LaneSegLoss', pos_weight=10.0, loss_weight=3.0),
+        loss_embedding=dict(type='LanePushPullLoss', pull_margin=1.0, push_margin=10.0,
+                            loss_weight=0.5)),
+    post_processor=dict(
+        type='LanePostProcessor',
+        seg_threshold=-1.5,
+        embedding_margin=6.5,
+        min_cluster_size=10,
+        row_coordinate='center'))

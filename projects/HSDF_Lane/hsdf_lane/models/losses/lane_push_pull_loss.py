@@ -1,0 +1,124 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Discriminative push-pull loss on lane instance embeddings (paper eq. S L_emb, OFFICIAL 2)."""
+from typing import Optional
+
+import torch
+from torch import Tensor, nn
+
+from ...registry import MODELS
+
+
+@MODELS.register_module()
+class LanePushPullLoss(nn.Module):
+    """Pull pixel embeddings to their lane centre, push the centres of different lanes apart.
+
+    For every image, every instance id ``c > 0`` present in the image (``ignore_index`` excluded)
+    gets a centre ``mu_c`` = mean embedding of its pixels. With ``h(d) = d`` (official) or
+    ``h(d) = d ** 2`` (``squared=True``, the paper's eq.):
+
+    * pull item of instance ``c``: ``mean_{i in c} h(max(||e_i - mu_c|| - pull_margin, 0))``;
+    * push item of an ordered pair ``(a, b)``, ``a != b``, of instances **of the same image**:
+      ``h(max(push_margin - ||mu_a - mu_b||, 0))``.
+
+    The loss is ``loss_weight * (pull_weight * mean(pull items) + push_weight * mean(push items))``,
+    both means over all items of the batch (an image with more lanes has more items). No push
+    pair -> push term 0; no lane pixel in the batch -> an exact zero that keeps the graph.
+
+    Official vs paper: the official ``NDPushPullLoss(margin_var=1, margin_dist=5)`` is **not
+    squared** and hinges the centre distance at ``2 * margin_dist = 10``, so the official loss is
+    ``squared=False, pull_margin=1, push_margin=10`` (the defaults). The paper writes
+    ``max(0, ||e - mu|| - delta_v)^2`` and ``max(0, delta_d - ||mu_a - mu_b||)^2``, i.e.
+    ``squared=True, pull_margin=delta_v, push_margin=delta_d`` (the paper gives no delta values;
+    with the official margins that is ``push_margin=5``). Both share the per-instance / per-pair
+    averaging above (the paper averages per image; identical for batch size 1).
+
+    The computation is vectorised over the whole batch (``torch.unique`` + ``index_add_``), with
+    no Python loop over pixels, instances or images.
+
+    Args:
+        pull_margin (float): ``delta_v``, the hinge of the pull term. Defaults to 1.0.
+        push_margin (float): the centre distance below which centres are pushed. Defaults to
+            10.0 (official ``2 * delta_d``).
+        squared (bool): square the hinges (the paper's eq.). Defaults to False (official).
+        pull_weight (float): factor on the pull term. Defaults to 1.0.
+        push_weight (float): factor on the push term. Defaults to 1.0.
+        ignore_index (int, optional): instance id excluded from the loss. Defaults to None.
+        loss_weight (float): factor on the whole loss (lambda_emb = 1 in BEV, 0.5 in 2D).
+            Defaults to 1.0.
+    """
+
+    def __init__(self,
+                 pull_margin: float = 1.0,
+                 push_margin: float = 10.0,
+                 squared: bool = False,
+                 pull_weight: float = 1.0,
+                 push_weight: float = 1.0,
+                 ignore_index: Optional[int] = None,
+                 loss_weight: float = 1.0) -> None:
+        super().__init__()
+        if pull_margin < 0 or push_margin < 0:
+            raise ValueError(f'LanePushPullLoss: pull_margin ({pull_margin}) and push_margin '
+                             f'({push_margin}) must be >= 0')
+        self.pull_margin = float(pull_margin)
+        self.push_margin = float(push_margin)
+        self.squared = bool(squared)
+        self.pull_weight = float(pull_weight)
+        self.push_weight = float(push_weight)
+        self.ignore_index = ignore_index
+        self.loss_weight = float(loss_weight)
+
+    def _hinge(self, value: Tensor) -> Tensor:
+        value = value.clamp(min=0)
+        return value * value if self.squared else value
+
+    def forward(self, embedding: Tensor, instance: Tensor) -> Tensor:
+        """Compute the weighted loss.
+
+        Args:
+            embedding (Tensor): (B, D, H, W) pixel embeddings.
+            instance (Tensor): (B, 1, H, W) or (B, H, W) integer instance ids, 0 = background.
+
+        Returns:
+            Tensor: scalar loss, already multiplied by ``loss_weight``.
+        """
+        if embedding.dim() != 4:
+            raise ValueError(f'LanePushPullLoss: embedding must be (B, D, H, W), got '
+                             f'{tuple(embedding.shape)}')
+        batch, dim = embedding.shape[:2]
+        if instance.numel() != batch * embedding.shape[2] * embedding.shape[3]:
+            raise ValueError(f'LanePushPullLoss: instance {tuple(instance.shape)} does not match '
+                             f'embedding {tuple(embedding.shape)} (expected (B, 1, H, W))')
+        ids = instance.reshape(batch, -1).long()
+        valid = ids > 0
+        if self.ignore_index is not None:
+            valid &= ids != self.ignore_index
+        if not bool(valid.any()):
+            return embedding.sum() * 0.0
+        emb = embedding.float().flatten(2).transpose(1, 2)
+        batch_idx, pixel_idx = valid.nonzero(as_tuple=True)
+        pixel_emb = emb[batch_idx, pixel_idx]
+        lane_ids = ids[batch_idx, pixel_idx]
+        id_stride = int(lane_ids.max()) + 1
+        keys = batch_idx * id_stride + lane_ids
+        instance_keys, inverse = torch.unique(keys, return_inverse=True)
+        num_instances = instance_keys.numel()
+        counts = pixel_emb.new_zeros(num_instances).index_add_(0, inverse,
+                                                               pixel_emb.new_ones(inverse.numel()))
+        centres = pixel_emb.new_zeros(num_instances, dim).index_add_(0, inverse, pixel_emb)
+        centres = centres / counts[:, None]
+
+        pull_dist = torch.linalg.vector_norm(pixel_emb - centres[inverse], dim=1)
+        pull_sum = counts.new_zeros(num_instances).index_add_(
+            0, inverse, self._hinge(pull_dist - self.pull_margin))
+        pull = (pull_sum / counts).mean()
+
+        instance_image = instance_keys // id_stride
+        same_image = instance_image[:, None] == instance_image[None, :]
+        same_image.fill_diagonal_(False)
+        first, second = same_image.nonzero(as_tuple=True)
+        if first.numel() > 0:
+            push_dist = torch.linalg.vector_norm(centres[first] - centres[second], dim=1)
+            push = self._hinge(self.push_margin - push_dist).mean()
+        else:
+            push = pull.new_zeros(())
+        return self.loss_weight * (self.pull_weight * pull + self.push_weight * push)

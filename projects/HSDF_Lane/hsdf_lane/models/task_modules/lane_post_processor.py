@@ -1,0 +1,295 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""BEV lane maps -> 3D lane polylines in the ground frame (OFFICIAL_IMPLEMENTATION.md 3)."""
+from typing import List, Mapping, Optional, Tuple, Union
+
+import numpy as np
+import torch
+from mmengine.structures import InstanceData
+from scipy.special import expit
+
+from ...registry import TASK_UTILS
+from ...structures import BEVGrid
+
+ArrayOrTensor = Union[np.ndarray, torch.Tensor]
+_ROW_COORDINATES = ('center', 'top_edge')
+_OUTPUT_KEYS = ('seg', 'embedding', 'offset', 'height')
+
+
+def greedy_row_cluster(embeddings: np.ndarray, rows: np.ndarray, margin: float) -> np.ndarray:
+    """The official greedy sequential embedding clustering, computed one BEV row at a time.
+
+    The official ``naive_cluster_nd`` visits the lane pixels one by one in raster order (row 0
+    first, columns left to right): a pixel joins the nearest existing cluster centre if its
+    Euclidean embedding distance is ``< margin`` (that centre's running mean then takes the
+    pixel in), else it starts a new cluster. This function returns **the same clusters** without a
+    Python loop over pixels; its loops run over rows and over a few vectorised passes per row:
+
+    * the decision of pixel ``i`` of a row is a function ``f_i`` of the centres at the start of
+      the row and of the decisions of the row's earlier pixels ``0..i-1`` (they move centres and
+      create clusters). :func:`_row_decisions` evaluates ``f`` for all pixels of the row at once
+      from a candidate assignment (exclusive prefix sums give every pixel the centres it would
+      see);
+    * starting from the assignment against the row-start centres, ``labels <- f(labels)`` is
+      iterated until it stops changing. A fixed point of ``f`` is the sequential result (by
+      induction over ``i``), and after ``t`` passes the first ``t`` decisions are final, so the
+      iteration ends after at most ``m`` passes for an ``m``-pixel row (in practice 1 to 3; rows
+      where nothing interacts need one).
+
+    The only possible difference from the per-pixel code is floating-point rounding: centres are
+    ``sum / count`` here, an incremental mean there, which could flip a distance that ties with
+    ``margin`` to within ~1e-15.
+
+    Args:
+        embeddings (np.ndarray): (N, D) embeddings of the lane pixels in raster order.
+        rows (np.ndarray): (N,) BEV row of each pixel, non-decreasing.
+        margin (float): distance threshold (> 0).
+
+    Returns:
+        np.ndarray: (N,) int64 cluster id of each pixel, numbered 0.. in creation order.
+    """
+    if margin <= 0:
+        raise ValueError(f'greedy_row_cluster: margin must be > 0, got {margin}')
+    embeddings = np.asarray(embeddings, dtype=np.float64)
+    rows = np.asarray(rows)
+    num_pixels = embeddings.shape[0]
+    labels = np.full(num_pixels, -1, dtype=np.int64)
+    if num_pixels == 0:
+        return labels
+    if embeddings.ndim != 2 or rows.shape != (num_pixels, ) or np.any(np.diff(rows) < 0):
+        raise ValueError('greedy_row_cluster: rows must be a non-decreasing (N,) array matching '
+                         f'(N, D) embeddings, got {rows.shape} and {embeddings.shape}')
+    sums = np.zeros_like(embeddings)
+    counts = np.zeros(num_pixels, dtype=np.float64)
+    num_clusters = 0
+    starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+    ends = np.r_[starts[1:], num_pixels]
+    for start, end in zip(starts, ends):
+        row_emb = embeddings[start:end]
+        base_sums, base_counts = sums[:num_clusters], counts[:num_clusters]
+        row_labels = _row_decisions(row_emb, None, base_sums, base_counts, margin)
+        for _ in range(end - start):
+            updated = _row_decisions(row_emb, row_labels, base_sums, base_counts, margin)
+            if np.array_equal(updated, row_labels):
+                break
+            row_labels = updated
+        np.add.at(sums, row_labels, row_emb)
+        np.add.at(counts, row_labels, 1.0)
+        num_clusters = max(num_clusters, int(row_labels.max()) + 1)
+        labels[start:end] = row_labels
+    return labels
+
+
+def _row_decisions(row_emb: np.ndarray, candidate: Optional[np.ndarray], base_sums: np.ndarray,
+                   base_counts: np.ndarray, margin: float) -> np.ndarray:
+    """Every pixel's sequential decision, given candidate decisions of the earlier pixels.
+
+    Args:
+        row_emb (np.ndarray): (m, D) embeddings of the row's pixels in column order.
+        candidate (np.ndarray, optional): (m,) candidate cluster ids of the row's pixels; None
+            means "no earlier pixel of the row changes anything" (the row-start centres only).
+        base_sums (np.ndarray): (K, D) embedding sums of the clusters before the row.
+        base_counts (np.ndarray): (K,) member counts of the clusters before the row.
+        margin (float): distance threshold.
+
+    Returns:
+        np.ndarray: (m,) int64 cluster id pixel ``i`` picks when the pixels before it decided as
+        in ``candidate``; new clusters are numbered ``K, K + 1, ...`` in creation order.
+    """
+    size = row_emb.shape[0]
+    num_old = base_counts.shape[0]
+    sums = np.zeros((size, num_old + size, row_emb.shape[1]))
+    counts = np.zeros((size, num_old + size))
+    sums[:, :num_old] = base_sums
+    counts[:, :num_old] = base_counts
+    created_before = np.zeros(size, dtype=np.int64)
+    if candidate is not None:
+        onehot = np.zeros((size, num_old + size))
+        onehot[np.arange(size), candidate] = 1.0
+        counts[1:] += np.cumsum(onehot, axis=0)[:-1]
+        sums[1:] += np.cumsum(onehot[:, :, None] * row_emb[:, None, :], axis=0)[:-1]
+        first_seen = np.zeros(size, dtype=bool)
+        first_seen[np.unique(candidate, return_index=True)[1]] = True
+        created = first_seen & (candidate >= num_old)
+        created_before[1:] = np.cumsum(created)[:-1]
+    exists = counts > 0
+    centres = sums / np.maximum(counts, 1.0)[:, :, None]
+    dist = np.where(exists, np.linalg.norm(row_emb[:, None, :] - centres, axis=2), np.inf)
+    nearest = dist.argmin(axis=1)
+    joined = dist[np.arange(size), nearest] < margin
+    if candidate is None:
+        created_before[1:] = np.cumsum(~joined)[:-1]
+    return np.where(joined, nearest, num_old + created_before)
+
+
+@TASK_UTILS.register_module()
+class LanePostProcessor:
+    """Cluster the BEV lane pixels and lift every cluster to a 3D polyline.
+
+    Steps (OFFICIAL_IMPLEMENTATION.md 3), for one sample:
+
+    1. lane pixels: segmentation logit ``>= seg_threshold`` (on the logit, no sigmoid);
+    2. clustering of their embeddings with :func:`greedy_row_cluster` (``embedding_margin``),
+       clusters with fewer than ``min_cluster_size`` pixels dropped;
+    3. per cluster and BEV row: continuous column ``mean(col + sigmoid(offset))`` (the offset is
+       the position inside the cell, 0 = left edge, 1 = right edge) and ``z = mean(height)`` over
+       the cluster's pixels in that row; ``x = lateral_min + column * resolution`` (the official
+       ``y_left = 12 - 0.5 * (col + offset)`` with ``x = -y_left``), ``y`` from the row: cell
+       centre ``forward_max - (row + 0.5) * resolution`` (``'center'``) or the official top edge
+       ``forward_max - row * resolution`` (``'top_edge'``, 0.25 m farther on the paper grid);
+    4. points sorted by increasing ``y``; lanes with fewer than 2 rows dropped.
+
+    The model predicts no lane category, so every lane gets ``default_label``. The official
+    BEV-LaneDet-style evaluator ignores categories; under the OpenLane kit's category accuracy a
+    constant label only hits the GT lanes of that category, so that number will be low.
+    ``scores`` is the mean sigmoid segmentation probability over the lane's pixels.
+
+    Args:
+        bev_grid (dict | BEVGrid): the BEV grid of the maps.
+        seg_threshold (float): threshold on the segmentation logit. Defaults to -1.5 (official
+            base config; FPN -2.5, Apollo -1.7).
+        embedding_margin (float): clustering distance threshold. Defaults to 6.5 (official base;
+            FPN / Apollo 6.0).
+        min_cluster_size (int): smallest kept cluster in pixels. Defaults to 10 (OpenLane;
+            Apollo 15).
+        row_coordinate (str): ``'center'`` or ``'top_edge'``. Defaults to ``'center'``.
+        default_label (int): category id given to every lane. Defaults to 1 (OpenLane
+            white-dash).
+    """
+
+    def __init__(self,
+                 bev_grid: Union[dict, BEVGrid],
+                 seg_threshold: float = -1.5,
+                 embedding_margin: float = 6.5,
+                 min_cluster_size: int = 10,
+                 row_coordinate: str = 'center',
+                 default_label: int = 1) -> None:
+        if row_coordinate not in _ROW_COORDINATES:
+            raise ValueError(f'LanePostProcessor: row_coordinate must be one of '
+                             f'{_ROW_COORDINATES}, got {row_coordinate!r}')
+        if embedding_margin <= 0:
+            raise ValueError(f'LanePostProcessor: embedding_margin must be > 0, got '
+                             f'{embedding_margin}')
+        if min_cluster_size < 1:
+            raise ValueError(f'LanePostProcessor: min_cluster_size must be >= 1, got '
+                             f'{min_cluster_size}')
+        self.bev_grid = BEVGrid.from_cfg(bev_grid)
+        self.seg_threshold = float(seg_threshold)
+        self.embedding_margin = float(embedding_margin)
+        self.min_cluster_size = int(min_cluster_size)
+        self.row_coordinate = row_coordinate
+        self.default_label = int(default_label)
+
+    def __call__(self, outputs: Mapping[str, ArrayOrTensor]) -> List[InstanceData]:
+        """Post-process a batch.
+
+        Args:
+            outputs (Mapping[str, Tensor | np.ndarray]): ``seg`` (B, 1, H, W) logits,
+                ``embedding`` (B, D, H, W), ``offset`` (B, 1, H, W) logits and ``height``
+                (B, 1, H, W) or (B, H, W) metres, on any device.
+
+        Returns:
+            list[InstanceData]: one per sample, see :meth:`process_single`.
+        """
+        missing = [key for key in _OUTPUT_KEYS if key not in outputs]
+        if missing:
+            raise ValueError(f'LanePostProcessor: outputs is missing {missing} '
+                             f'(has {sorted(outputs)})')
+        maps = {key: _to_numpy(outputs[key]) for key in _OUTPUT_KEYS}
+        batch = maps['seg'].shape[0]
+        for key, value in maps.items():
+            if value.ndim < 3 or value.shape[0] != batch:
+                raise ValueError(f'LanePostProcessor: outputs[{key!r}] must be batched like '
+                                 f"outputs['seg'] {maps['seg'].shape}, got {value.shape}")
+        return [
+            self.process_single(maps['seg'][i], maps['embedding'][i], maps['offset'][i],
+                                maps['height'][i]) for i in range(batch)
+        ]
+
+    def process_single(self, seg: ArrayOrTensor, embedding: ArrayOrTensor, offset: ArrayOrTensor,
+                       height: ArrayOrTensor) -> InstanceData:
+        """Post-process one sample.
+
+        Args:
+            seg (Tensor | np.ndarray): (1, H, W) or (H, W) segmentation logits.
+            embedding (Tensor | np.ndarray): (D, H, W) embeddings.
+            offset (Tensor | np.ndarray): (1, H, W) or (H, W) lateral offset logits.
+            height (Tensor | np.ndarray): (1, H, W) or (H, W) height map in metres.
+
+        Returns:
+            InstanceData: ``points`` list of (n_i, 3) float64 ground-frame arrays (x right,
+            y forward, z up, increasing y), ``scores`` (L,) float64, ``labels`` (L,) int64;
+            lanes in the clusters' creation order (first pixel in raster order, far first).
+        """
+        grid_shape = self.bev_grid.shape
+        seg = self._single_channel('seg', seg, grid_shape)
+        offset = self._single_channel('offset', offset, grid_shape)
+        height = self._single_channel('height', height, grid_shape)
+        embedding = _to_numpy(embedding)
+        if embedding.ndim != 3 or embedding.shape[1:] != grid_shape:
+            raise ValueError(f'LanePostProcessor: embedding must be (D, {grid_shape[0]}, '
+                             f'{grid_shape[1]}), got {embedding.shape}')
+        rows, cols = np.nonzero(seg >= self.seg_threshold)
+        labels = greedy_row_cluster(embedding[:, rows, cols].T, rows, self.embedding_margin)
+        sizes = np.bincount(labels, minlength=1)
+        keep = sizes[labels] >= self.min_cluster_size
+        rows, cols, labels = rows[keep], cols[keep], labels[keep]
+        columns = cols + expit(offset[rows, cols])
+        lanes = self._lift(labels, rows, columns, height[rows, cols], expit(seg[rows, cols]))
+        points = [lane[0] for lane in lanes]
+        return InstanceData(points=points,
+                            scores=np.array([lane[1] for lane in lanes], dtype=np.float64),
+                            labels=np.full(len(points), self.default_label, dtype=np.int64))
+
+    def _lift(self, labels: np.ndarray, rows: np.ndarray, columns: np.ndarray, heights: np.ndarray,
+              probs: np.ndarray) -> List[Tuple[np.ndarray, float]]:
+        """Per-row means of every cluster -> list of ((n, 3) points, score).
+
+        Args:
+            labels (np.ndarray): (P,) cluster id of every kept lane pixel.
+            rows (np.ndarray): (P,) BEV row of every pixel.
+            columns (np.ndarray): (P,) continuous column ``col + sigmoid(offset)``.
+            heights (np.ndarray): (P,) height map value of every pixel.
+            probs (np.ndarray): (P,) segmentation probability of every pixel.
+
+        Returns:
+            list[tuple[np.ndarray, float]]: per kept lane, its (n, 3) points in increasing y
+            and its score.
+        """
+        if labels.size == 0:
+            return []
+        num_rows = self.bev_grid.num_rows
+        lane_ids, lane_index = np.unique(labels, return_inverse=True)
+        lane_scores = np.bincount(lane_index, probs) / np.bincount(lane_index)
+        cell_keys, cell_index = np.unique(lane_index * num_rows + rows, return_inverse=True)
+        cell_counts = np.bincount(cell_index)
+        mean_column = np.bincount(cell_index, columns) / cell_counts
+        mean_height = np.bincount(cell_index, heights) / cell_counts
+        key_lane, key_row = np.divmod(cell_keys, num_rows)
+        row_position = key_row + (0.5 if self.row_coordinate == 'center' else 0.0)
+        x, y = self.bev_grid.grid_to_ground(row_position, mean_column)
+        cell_points = np.stack([x, y, mean_height], axis=1)
+        lanes = []
+        bounds = np.searchsorted(key_lane, np.arange(lane_ids.size + 1))
+        for lane, (start, end) in enumerate(zip(bounds[:-1], bounds[1:])):
+            if end - start < 2:
+                continue
+            lanes.append((cell_points[start:end][::-1].copy(), float(lane_scores[lane])))
+        return lanes
+
+    @staticmethod
+    def _single_channel(name: str, value: ArrayOrTensor, grid_shape: Tuple[int, int]) -> np.ndarray:
+        """(1, H, W) or (H, W) map -> (H, W) float64 array, checked against the grid."""
+        array = _to_numpy(value)
+        if array.ndim == 3 and array.shape[0] == 1:
+            array = array[0]
+        if array.shape != grid_shape:
+            raise ValueError(f'LanePostProcessor: {name} must be (1, {grid_shape[0]}, '
+                             f'{grid_shape[1]}) to match bev_grid, got {tuple(value.shape)}')
+        return array
+
+
+def _to_numpy(value: ArrayOrTensor) -> np.ndarray:
+    """Tensor on any device (or array) -> float64 NumPy array on the CPU."""
+    if isinstance(value, torch.Tensor):
+        value = value.detach().to(device='cpu', dtype=torch.float64).numpy()
+    return np.asarray(value, dtype=np.float64)

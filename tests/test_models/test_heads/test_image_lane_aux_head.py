@@ -1,0 +1,53 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+import pytest
+import torch
+from torch import nn
+
+from projects.HSDF_Lane.hsdf_lane.models.heads import ImageLaneAuxHead
+from projects.HSDF_Lane.hsdf_lane.models.losses import LanePushPullLoss, LaneSegLoss
+from projects.HSDF_Lane.hsdf_lane.registry import MODELS
+
+
+@pytest.mark.parametrize('in_channels, expected', [(1024, 1_198_659), (256, 657_987)])
+def test_official_parameter_counts(in_channels, expected):
+    head = MODELS.build(dict(type='ImageLaneAuxHead', in_channels=in_channels))
+    assert sum(p.numel() for p in head.parameters()) == expected
+
+
+def test_blocks_and_output_shapes():
+    head = ImageLaneAuxHead(16).eval()
+    assert isinstance(head.refine_block.shortcut, nn.Identity)
+    assert isinstance(head.reduce_block.shortcut, nn.Conv2d)
+    outputs = head(torch.randn(2, 16, 5, 7))
+    assert tuple(outputs['seg'].shape) == (2, 1, 144, 256)
+    assert tuple(outputs['embedding'].shape) == (2, 2, 144, 256)
+    small = ImageLaneAuxHead(16, output_size=(18, 32), embedding_channels=3).eval()
+    outputs = small(torch.randn(1, 16, 5, 7))
+    assert tuple(outputs['embedding'].shape) == (1, 3, 18, 32)
+    with pytest.raises(ValueError, match='feat'):
+        small(torch.randn(1, 4, 5, 7))
+    with pytest.raises(ValueError, match='output_size'):
+        ImageLaneAuxHead(16, output_size=(0, 32))
+
+
+def test_loss_weights_and_gradients():
+    torch.manual_seed(0)
+    head = ImageLaneAuxHead(8, output_size=(12, 16))
+    feat = torch.randn(2, 8, 3, 4, requires_grad=True)
+    outputs = head(feat)
+    seg = torch.zeros(2, 1, 12, 16)
+    instance = torch.zeros(2, 1, 12, 16, dtype=torch.long)
+    seg[:, :, 6:, 3] = 1
+    instance[:, :, 6:, 3] = 1
+    seg[1, :, 6:, 12] = 1
+    instance[1, :, 6:, 12] = 2
+    losses = head.loss(outputs, dict(seg=seg, instance=instance))
+    assert set(losses) == {'loss_2d_seg', 'loss_2d_embedding'}
+    expected_seg = 3.0 * LaneSegLoss(pos_weight=10.0)(outputs['seg'], seg)
+    expected_emb = 0.5 * LanePushPullLoss()(outputs['embedding'], instance)
+    assert losses['loss_2d_seg'].item() == pytest.approx(expected_seg.item(), rel=1e-6)
+    assert losses['loss_2d_embedding'].item() == pytest.approx(expected_emb.item(), rel=1e-6)
+    sum(losses.values()).backward()
+    assert torch.isfinite(feat.grad).all() and feat.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match='seg'):
+        head.loss(outputs, dict(instance=instance))
