@@ -4,9 +4,9 @@
 Importing this package registers every class into mmdet3d's registries and applies the
 mmengine/torch compatibility fixes of :mod:`.engine.mmengine_compat`.
 """
-from . import engine, models, structures
+from . import datasets, engine, evaluation, models, structures
 from .engine import apply_mmengine_compat
 
 apply_mmengine_compat()
 
-__all__ = ['engine', 'models', 'structures']
+__all__ = ['datasets', 'engine', 'evaluation', 'models', 'structures']

@@ -1,0 +1,23 @@
+# Runtime shared by every experiment: registry scope, plugin import, hooks, loggers, seeds.
+default_scope = 'mmdet3d'
+custom_imports = dict(imports=['projects.HSDF_Lane.hsdf_lane'], allow_failed_imports=False)
+default_hooks = dict(
+    timer=dict(type='IterTimerHook'),
+    logger=dict(type='LoggerHook', interval=50),
+    param_scheduler=dict(type='ParamSchedulerHook'),
+    checkpoint=dict(type='CheckpointHook', interval=1, max_keep_ckpts=3),
+    sampler_seed=dict(type='DistSamplerSeedHook'))
+env_cfg = dict(
+    cudnn_benchmark=False,
+    mp_cfg=dict(mp_start_method='fork', opencv_num_threads=0),
+    dist_cfg=dict(backend='nccl'))  # use 'gloo' for CPU-only distributed runs
+# DDP wrapper that also works for CPU (gloo) runs; identical to mmengine's on GPUs.
+model_wrapper_cfg = dict(type='LaneDistributedDataParallel', find_unused_parameters=False)
+vis_backends = [dict(type='LocalVisBackend'), dict(type='TensorboardVisBackend')]
+visualizer = dict(type='Visualizer', vis_backends=vis_backends, name='visualizer')
+log_processor = dict(type='LogProcessor', window_size=50, by_epoch=True)
+log_level = 'INFO'
+load_from = None
+resume = False
+# Set deterministic=True for bit-reproducible CPU runs (slower on GPU).
+randomness = dict(seed=0, deterministic=False)

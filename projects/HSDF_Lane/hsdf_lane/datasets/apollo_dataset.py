@@ -1,0 +1,124 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Apollo 3D Lane Synthetic dataset (Gen-LaneNet) with the official split files."""
+import os.path as osp
+from functools import partial
+from typing import Any, Dict, List, Optional, Tuple
+
+from ..registry import DATASETS
+from .base_lane_dataset import BaseLaneDataset
+from .info_collection import SkippedFrames, collect_infos
+from .lane_parsing import APOLLO_LANE_CATEGORY, LaneDataError, parse_apollo_line
+
+APOLLO_SPLITS = ('standard', 'rare_subset', 'illus_chg')
+APOLLO_SUBSETS = ('train', 'test')
+
+
+def parse_apollo_task(task: Tuple[str, str], drop_invisible_points: bool) -> Dict[str, Any]:
+    """Worker function: ``(source, line)`` -> raw info."""
+    source, line = task
+    return parse_apollo_line(line, source, drop_invisible_points)
+
+
+def read_jsonl_tasks(jsonl_file: str) -> List[Tuple[str, str]]:
+    """``(file:line, text)`` of every non-empty line of a JSONL label file.
+
+    Args:
+        jsonl_file (str): ``laneline_label.json`` or an official split file.
+
+    Returns:
+        list[tuple[str, str]]: one task per record.
+    """
+    if not osp.isfile(jsonl_file):
+        raise FileNotFoundError(f'Apollo label file {jsonl_file} does not exist')
+    with open(jsonl_file, 'r') as handle:
+        return [(f'{jsonl_file}:{line_no}', line) for line_no, line in enumerate(handle, 1)
+                if line.strip()]
+
+
+@DATASETS.register_module()
+class ApolloLaneDataset(BaseLaneDataset):
+    """Apollo-Sim 3D lanes (``Apollo_Sim_3D_Lane_Release``) with the official splits.
+
+    Layout under ``data_root`` (DATA_AND_EVALUATION.md 5)::
+
+        images/<folder>/<id>.jpg                         (raw_file, under data_prefix['img'])
+        data_splits/{standard,rare_subset,illus_chg}/{train,test}.json   (split_dir)
+        map/<folder>/<id>.npy  (2, H, W)                 (data_prefix['height_map'])
+
+    The split files are the official Gen-LaneNet ones (JSONL, the ``laneline_label.json``
+    format), not a re-split: HSDF-Lane's own splitter regenerates ``rare_subset`` with test
+    frames that overlap training (OFFICIAL_IMPLEMENTATION.md 4.6). ``laneLines`` are already in
+    the ground frame (x right, y forward, z up); K is the fixed
+    [[2015, 0, 960], [0, 2015, 540], [0, 0, 1]] and ``ground2cam = apollo_ground2cam(cam_height,
+    cam_pitch)``. Every lane gets label 1 (``lane_line``); ``file_path`` is ``raw_file``.
+
+    Args:
+        data_root (str): the release root.
+        split (str): ``'standard'``, ``'rare_subset'`` or ``'illus_chg'``.
+            Defaults to ``'standard'``.
+        subset (str): ``'train'`` or ``'test'``. Defaults to ``'train'``.
+        ann_file (str): info file from ``tools/create_data.py apollo``. Empty: parse the split
+            file.
+        split_file (str, optional): a JSONL label file to use instead of
+            ``<split_dir>/<split>/<subset>.json`` (e.g. ``laneline_label.json``).
+        split_dir (str): folder of the official split files, relative to ``data_root``.
+            Defaults to ``'data_splits'``.
+        data_prefix (dict): ``img`` (root of ``raw_file``) and ``height_map``. Defaults to
+            ``dict(img='', height_map='map')``.
+        **kwargs: :class:`BaseLaneDataset` / :class:`mmengine.dataset.BaseDataset` arguments.
+    """
+
+    DATASET_NAME = 'ApolloSim'
+    METAINFO = dict(dataset='ApolloSim',
+                    classes=('lane_line', ),
+                    category_ids=(APOLLO_LANE_CATEGORY, ))
+
+    def __init__(self,
+                 data_root: str,
+                 split: str = 'standard',
+                 subset: str = 'train',
+                 ann_file: str = '',
+                 split_file: Optional[str] = None,
+                 split_dir: str = 'data_splits',
+                 data_prefix: Optional[dict] = None,
+                 **kwargs) -> None:
+        if split not in APOLLO_SPLITS:
+            raise ValueError(f'ApolloLaneDataset: split must be one of {APOLLO_SPLITS}, got '
+                             f'{split!r}')
+        if subset not in APOLLO_SUBSETS:
+            raise ValueError(f'ApolloLaneDataset: subset must be one of {APOLLO_SUBSETS}, got '
+                             f'{subset!r}')
+        self.split = split
+        self.subset = subset
+        if split_file is None:
+            split_file = osp.join(split_dir, split, f'{subset}.json')
+        if not osp.isabs(split_file):
+            split_file = osp.join(data_root, split_file)
+        self.split_file = split_file
+        if data_prefix is None:
+            data_prefix = dict(img='', height_map='map')
+        kwargs.setdefault('merge_curb_categories', False)
+        super().__init__(data_root=data_root, ann_file=ann_file, data_prefix=data_prefix, **kwargs)
+
+    def describe(self) -> str:
+        """Short name used in log messages."""
+        return f'ApolloLaneDataset({self.split}/{self.subset})'
+
+    def scan_raw_infos(self) -> Tuple[List[Dict[str, Any]], SkippedFrames]:
+        """Parse the split file, one record per line.
+
+        Returns:
+            tuple[list[dict], list]: raw infos and ``(frame, reason)`` of skipped frames.
+        """
+        tasks = read_jsonl_tasks(self.split_file)
+        return collect_infos(
+            tasks, partial(parse_apollo_task, drop_invisible_points=self.drop_invisible_points),
+            [task[0] for task in tasks], self.skip_invalid, self.num_workers)
+
+    def check_info_metainfo(self, metainfo: Dict[str, Any]) -> None:
+        """The info file must hold this dataset's split and subset."""
+        for field, expected in (('split', self.split), ('subset', self.subset)):
+            if metainfo.get(field) != expected:
+                raise LaneDataError(f'{self.ann_file}: field "metainfo.{field}" is '
+                                    f'{metainfo.get(field)!r} but the dataset was built with '
+                                    f'{field}={expected!r}')

@@ -1,0 +1,73 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Apollo-Sim official split files -> mmengine info files ``{metainfo, data_list}`` (pkl)."""
+import logging
+import os
+import os.path as osp
+from functools import partial
+from typing import List, Sequence
+
+from mmengine.fileio import dump
+from mmengine.logging import print_log
+
+from ..apollo_dataset import APOLLO_SPLITS, APOLLO_SUBSETS, parse_apollo_task, read_jsonl_tasks
+from ..info_collection import collect_infos, report_skipped
+from ..lane_parsing import INFO_VERSION
+
+
+def apollo_info_path(out_dir: str, split: str, subset: str) -> str:
+    """Path of one info file: ``apollo_<split>_infos_<subset>.pkl``."""
+    return osp.join(out_dir, f'apollo_{split}_infos_{subset}.pkl')
+
+
+def create_apollo_infos(root_path: str,
+                        out_dir: str,
+                        splits: Sequence[str] = APOLLO_SPLITS,
+                        subsets: Sequence[str] = APOLLO_SUBSETS,
+                        split_dir: str = 'data_splits',
+                        workers: int = 0,
+                        skip_invalid: bool = False,
+                        drop_invisible_points: bool = False) -> List[str]:
+    """Parse the official Gen-LaneNet split files and write one info file per split/subset.
+
+    Args:
+        root_path (str): the Apollo-Sim release root.
+        out_dir (str): output folder (created if missing).
+        splits (Sequence[str]): split names, subsets of ``('standard', 'rare_subset',
+            'illus_chg')``. Splits whose folder is missing are an error.
+        subsets (Sequence[str]): ``'train'`` and/or ``'test'``.
+        split_dir (str): folder of the split files relative to ``root_path``.
+            Defaults to ``'data_splits'``.
+        workers (int): parsing processes (0 = this process).
+        skip_invalid (bool): skip (log and count) invalid records instead of stopping.
+        drop_invisible_points (bool): drop points with visibility <= 0.
+
+    Returns:
+        list[str]: the written info files.
+    """
+    os.makedirs(out_dir, exist_ok=True)
+    written = []
+    for split in splits:
+        if split not in APOLLO_SPLITS:
+            raise ValueError(f'create_apollo_infos: split must be one of {APOLLO_SPLITS}, got '
+                             f'{split!r}')
+        for subset in subsets:
+            if subset not in APOLLO_SUBSETS:
+                raise ValueError(f'create_apollo_infos: subset must be one of {APOLLO_SUBSETS},'
+                                 f' got {subset!r}')
+            tasks = read_jsonl_tasks(osp.join(root_path, split_dir, split, f'{subset}.json'))
+            infos, skipped = collect_infos(
+                tasks, partial(parse_apollo_task, drop_invisible_points=drop_invisible_points),
+                [task[0] for task in tasks], skip_invalid, workers)
+            metainfo = dict(dataset='ApolloSim',
+                            split=split,
+                            subset=subset,
+                            info_version=INFO_VERSION,
+                            drop_invisible_points=drop_invisible_points,
+                            num_skipped=len(skipped))
+            out_file = apollo_info_path(out_dir, split, subset)
+            dump(dict(metainfo=metainfo, data_list=infos), out_file, protocol=4)
+            report_skipped(f'create_apollo_infos({split}/{subset})', len(infos), skipped,
+                           skip_invalid)
+            print_log(f'wrote {out_file}', logger='current', level=logging.INFO)
+            written.append(out_file)
+    return written

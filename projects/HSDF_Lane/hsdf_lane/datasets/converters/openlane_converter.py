@@ -1,0 +1,81 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""OpenLane annotation JSONs -> mmengine info files ``{metainfo, data_list}`` (pkl)."""
+import logging
+import os
+import os.path as osp
+from functools import partial
+from typing import List, Sequence
+
+from mmengine.fileio import dump
+from mmengine.logging import print_log
+
+from ..info_collection import collect_infos, report_skipped
+from ..lane_parsing import INFO_VERSION
+from ..openlane_dataset import (OPENLANE_SPLITS, OPENLANE_VERSIONS, parse_openlane_task,
+                                scan_openlane_annotations)
+
+
+def openlane_info_path(out_dir: str, version: str, split: str) -> str:
+    """Path of the info file of one version and split: ``openlane_<version>_infos_<split>.pkl``."""
+    return osp.join(out_dir, f'openlane_{version}_infos_{split}.pkl')
+
+
+def create_openlane_infos(root_path: str,
+                          out_dir: str,
+                          version: str = 'lane3d_1000',
+                          splits: Sequence[str] = OPENLANE_SPLITS,
+                          workers: int = 0,
+                          skip_invalid: bool = False,
+                          drop_invisible_points: bool = False) -> List[str]:
+    """Parse every annotation JSON once and write one info file per split.
+
+    The info files hold the parsed, validated, ground-frame lanes (``lane_parsing`` raw-info
+    layout), so :class:`OpenLaneDataset` with ``ann_file`` starts without reading any JSON.
+    Scenario subsets (``lane3d_1000/test/1000_<case>.txt``) need no info file of their own: give
+    the validation info file plus ``scenario_list`` to the dataset.
+
+    Args:
+        root_path (str): OpenLane root (holding ``<version>/<split>/``).
+        out_dir (str): output folder (created if missing).
+        version (str): ``'lane3d_1000'`` or ``'lane3d_300'``. Defaults to ``'lane3d_1000'``.
+        splits (Sequence[str]): splits to convert. Defaults to training and validation.
+        workers (int): parsing processes (0 = this process). Defaults to 0.
+        skip_invalid (bool): skip (log and count) invalid frames instead of stopping.
+        drop_invisible_points (bool): drop lane points with visibility <= 0, which neither the
+            targets nor the evaluator read (the info file shrinks roughly 3-5x on OpenLane,
+            where 17-29 % of the points are visible). Defaults to False.
+
+    Returns:
+        list[str]: the written info files.
+    """
+    if version not in OPENLANE_VERSIONS:
+        raise ValueError(f'create_openlane_infos: version must be one of {OPENLANE_VERSIONS}, '
+                         f'got {version!r}')
+    os.makedirs(out_dir, exist_ok=True)
+    ann_dir = osp.join(root_path, version)
+    written = []
+    for split in splits:
+        if split not in OPENLANE_SPLITS:
+            raise ValueError(f'create_openlane_infos: split must be one of {OPENLANE_SPLITS}, '
+                             f'got {split!r}')
+        frames = scan_openlane_annotations(ann_dir, split)
+        tasks = [(osp.join(ann_dir, frame[:-len('.jpg')] + '.json'), frame) for frame in frames]
+        print_log(f'OpenLane {version}/{split}: parsing {len(tasks)} annotation files',
+                  logger='current',
+                  level=logging.INFO)
+        infos, skipped = collect_infos(
+            tasks, partial(parse_openlane_task, drop_invisible_points=drop_invisible_points),
+            [task[0] for task in tasks], skip_invalid, workers)
+        metainfo = dict(dataset='OpenLane',
+                        version=version,
+                        split=split,
+                        info_version=INFO_VERSION,
+                        drop_invisible_points=drop_invisible_points,
+                        num_skipped=len(skipped))
+        out_file = openlane_info_path(out_dir, version, split)
+        dump(dict(metainfo=metainfo, data_list=infos), out_file, protocol=4)
+        report_skipped(f'create_openlane_infos({version}/{split})', len(infos), skipped,
+                       skip_invalid)
+        print_log(f'wrote {out_file}', logger='current', level=logging.INFO)
+        written.append(out_file)
+    return written

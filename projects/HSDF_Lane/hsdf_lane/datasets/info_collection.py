@@ -1,0 +1,106 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Parse many frames with a progress bar, optionally in worker processes, skipping invalid ones.
+
+Used by the datasets when they scan raw annotations and by the info-file converters.
+"""
+import logging
+from typing import Any, Callable, Dict, List, Sequence, Tuple
+
+from mmengine.logging import print_log
+from mmengine.utils import track_iter_progress, track_parallel_progress
+
+from .lane_parsing import LaneDataError
+
+#: (frame, reason) of every skipped frame.
+SkippedFrames = List[Tuple[str, str]]
+
+
+class _GuardedParse:
+    """Picklable wrapper that turns a :class:`LaneDataError` into a returned message."""
+
+    def __init__(self, parse_fn: Callable[[Any], Dict[str, Any]]) -> None:
+        self.parse_fn = parse_fn
+
+    def __call__(self, task: Any) -> Tuple[bool, Any]:
+        try:
+            return True, self.parse_fn(task)
+        except LaneDataError as err:
+            return False, str(err)
+
+
+def record_invalid_frame(message: str, frame: str, skip_invalid: bool,
+                         skipped: SkippedFrames) -> None:
+    """Raise for an invalid frame, or log it and append it to ``skipped``.
+
+    Args:
+        message (str): the error, naming the file and field.
+        frame (str): the frame (file) the error belongs to.
+        skip_invalid (bool): skip and log instead of raising.
+        skipped (list): collects ``(frame, message)`` of skipped frames.
+    """
+    if not skip_invalid:
+        raise LaneDataError(message)
+    skipped.append((frame, message))
+    print_log(f'skipping invalid frame: {message}', logger='current', level=logging.WARNING)
+
+
+def collect_infos(tasks: Sequence[Any],
+                  parse_fn: Callable[[Any], Dict[str, Any]],
+                  task_names: Sequence[str],
+                  skip_invalid: bool = False,
+                  workers: int = 0,
+                  progress: bool = True) -> Tuple[List[Dict[str, Any]], SkippedFrames]:
+    """Parse every task, keeping the input order.
+
+    Args:
+        tasks (Sequence): one item per frame, passed to ``parse_fn``.
+        parse_fn (Callable): task -> raw info; raises :class:`LaneDataError` on bad data.
+            Must be picklable when ``workers > 0``.
+        task_names (Sequence[str]): one name (file) per task, for the skip records.
+        skip_invalid (bool): skip invalid frames (logged and returned) instead of raising.
+        workers (int): worker processes; 0 parses in this process. Defaults to 0.
+        progress (bool): show an mmengine progress bar. Defaults to True.
+
+    Returns:
+        tuple[list[dict], list[tuple[str, str]]]: the raw infos of the valid frames and the
+        ``(frame, reason)`` of each skipped frame.
+    """
+    guarded = _GuardedParse(parse_fn)
+    if workers > 0 and len(tasks) > 1:
+        outcomes = track_parallel_progress(guarded, list(tasks), workers, chunksize=16)
+    elif progress and len(tasks) > 0:
+        outcomes = [guarded(task) for task in track_iter_progress(list(tasks))]
+    else:
+        outcomes = [guarded(task) for task in tasks]
+    infos: List[Dict[str, Any]] = []
+    skipped: SkippedFrames = []
+    for name, (valid, value) in zip(task_names, outcomes):
+        if valid:
+            infos.append(value)
+        else:
+            record_invalid_frame(value, name, skip_invalid, skipped)
+    return infos, skipped
+
+
+def report_skipped(dataset_name: str, num_loaded: int, skipped: SkippedFrames,
+                   skip_invalid: bool) -> None:
+    """Log how many frames were loaded and skipped (at the end of loading).
+
+    Args:
+        dataset_name (str): e.g. ``'OpenLaneDataset(training)'``.
+        num_loaded (int): frames kept.
+        skipped (list): the skipped ``(frame, reason)`` pairs.
+        skip_invalid (bool): whether skipping was enabled.
+    """
+    if skipped:
+        print_log(
+            f'{dataset_name}: loaded {num_loaded} frames, skipped {len(skipped)} invalid '
+            f'frame(s) (skip_invalid=True); first: {skipped[0][1]}',
+            logger='current',
+            level=logging.WARNING)
+    else:
+        print_log(
+            f'{dataset_name}: loaded {num_loaded} frames, skipped 0 invalid frames '
+            f'(skip_invalid={skip_invalid})',
+            logger='current',
+            level=logging.INFO)

@@ -1,0 +1,18 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Synthetic OpenLane-format data: rendered images, 3D lanes on non-planar roads, height maps."""
+from .annotations import FrameLane, frame_lanes, openlane_json
+from .frame_geometry import FrameGeometry, frame_geometry
+from .generator import (SyntheticFrame, generate_synthetic_openlane, render_frame, write_frame)
+from .heightmap import compute_height_map
+from .lane_layout import LaneLayout, LaneLineSpec
+from .road_model import RoadModel, RoadProfile
+from .scenarios import SCENARIO_NAMES, ScenarioThresholds, scenario_flags
+from .scene_sampler import SegmentScene, SyntheticSceneConfig, sample_segment
+
+__all__ = [
+    'FrameGeometry', 'FrameLane', 'LaneLayout', 'LaneLineSpec', 'RoadModel', 'RoadProfile',
+    'SCENARIO_NAMES', 'ScenarioThresholds', 'SegmentScene', 'SyntheticFrame',
+    'SyntheticSceneConfig', 'compute_height_map', 'frame_geometry', 'frame_lanes',
+    'generate_synthetic_openlane', 'openlane_json', 'render_frame', 'sample_segment',
+    'scenario_flags', 'write_frame'
+]

@@ -1,0 +1,285 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Lane-line layouts: which lines a road carries, their paint and their lateral offsets.
+
+A layout is built across the road from left to right in road coordinates (``d`` left positive).
+Two families are sampled: a divided carriageway (yellow left edge, white separators, white right
+edge, optional curbs) and a two-way road (opposing lanes left of a yellow centre line). Merge and
+split events shift the edge lines and curbs by one lane width over a taper and start or end a
+separator line, so lanes appear or disappear.
+
+Category ids are OpenLane's (DATA_AND_EVALUATION.md 1.3).
+"""
+from dataclasses import dataclass, field
+from typing import Dict, List, Tuple
+
+import numpy as np
+
+#: Stripe pattern per OpenLane category: (number of stripes, left dashed, right dashed, colour).
+CATEGORY_PAINT: Dict[int, Tuple[int, bool, bool, str]] = {
+    1: (1, True, True, 'white'),
+    2: (1, False, False, 'white'),
+    3: (2, True, True, 'white'),
+    4: (2, False, False, 'white'),
+    5: (2, True, False, 'white'),
+    6: (2, False, True, 'white'),
+    7: (1, True, True, 'yellow'),
+    8: (1, False, False, 'yellow'),
+    9: (2, True, True, 'yellow'),
+    10: (2, False, False, 'yellow'),
+    11: (2, True, False, 'yellow'),
+    12: (2, False, True, 'yellow'),
+    20: (1, False, False, 'curb'),
+    21: (1, False, False, 'curb'),
+}
+CURB_CATEGORIES = (20, 21)
+
+
+@dataclass
+class LaneLineSpec:
+    """One annotated line of a segment.
+
+    Args:
+        track_id (int): id, unique and stable within the segment.
+        category (int): OpenLane category id.
+        offset (np.ndarray): (n,) lateral offset of the line centre on the road ``s`` grid.
+        s_begin (float): first arc length where the line exists.
+        s_end (float): last arc length where the line exists.
+        stripe_width (float): width of one painted stripe (curb: width of the curb top).
+        stripe_gap (float): gap between the two stripes of a double line (0 for single).
+        dash_length (float): painted length of a dash (m).
+        dash_period (float): dash + gap length (m).
+        dash_phase (float): arc length of the start of a dash.
+        brightness (float): paint reflectance scale in (0, 1] (worn paint is lower).
+    """
+
+    track_id: int
+    category: int
+    offset: np.ndarray
+    s_begin: float
+    s_end: float
+    stripe_width: float
+    stripe_gap: float
+    dash_length: float
+    dash_period: float
+    dash_phase: float
+    brightness: float = 1.0
+
+    @property
+    def is_curb(self) -> bool:
+        """Whether the line is a curb (category 20/21)."""
+        return self.category in CURB_CATEGORIES
+
+    @property
+    def colour(self) -> str:
+        """'white', 'yellow' or 'curb'."""
+        return CATEGORY_PAINT[self.category][3]
+
+    def stripes(self) -> List[Tuple[float, bool]]:
+        """(offset from the line centre, dashed) per stripe; left stripe first."""
+        count, left_dashed, right_dashed, _ = CATEGORY_PAINT[self.category]
+        if count == 1:
+            return [(0.0, left_dashed)]
+        half = 0.5 * (self.stripe_gap + self.stripe_width)
+        return [(half, left_dashed), (-half, right_dashed)]
+
+    def total_half_width(self) -> float:
+        """Half of the painted width across all stripes (m)."""
+        if CATEGORY_PAINT[self.category][0] == 1:
+            return 0.5 * self.stripe_width
+        return self.stripe_width + 0.5 * self.stripe_gap
+
+
+@dataclass
+class LaneLayout:
+    """All lines of a segment plus the paved and corridor boundaries.
+
+    Args:
+        lines (list[LaneLineSpec]): annotated lines (painted lines and curbs).
+        pave_left (np.ndarray): (n,) left edge of the paved surface.
+        pave_right (np.ndarray): (n,) right edge of the paved surface.
+        corridor_left (np.ndarray): (n,) left edge of the modelled corridor (height-map mask).
+        corridor_right (np.ndarray): (n,) right edge of the modelled corridor.
+        sidewalk_left (float): width of concrete beyond the left pavement edge (0: none).
+        sidewalk_right (float): same on the right.
+        ego_lane_centre (np.ndarray): (n,) lateral offset of the ego lane centre.
+        lane_centres (np.ndarray): (k, n) offsets of every driving-lane centre (tyre tracks).
+        divided (bool): divided carriageway (True) or two-way road with a centre line.
+        events (list[dict]): merge/split events ``dict(kind, s, taper)``.
+    """
+
+    lines: List[LaneLineSpec]
+    pave_left: np.ndarray
+    pave_right: np.ndarray
+    corridor_left: np.ndarray
+    corridor_right: np.ndarray
+    sidewalk_left: float
+    sidewalk_right: float
+    ego_lane_centre: np.ndarray
+    lane_centres: np.ndarray
+    divided: bool = True
+    events: List[dict] = field(default_factory=list)
+
+
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    """Cubic ease 0 -> 1 on [0, 1], clamped outside."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def _choose(rng: np.random.Generator, options: List, weights: List[float]):
+    weights = np.asarray(weights, dtype=np.float64)
+    return options[int(rng.choice(len(options), p=weights / weights.sum()))]
+
+
+def _merge_split(rng: np.random.Generator, s_grid: np.ndarray, cfg, feature_window: Tuple[float,
+                                                                                          float],
+                 divided: bool, lanes_total: int, opposing: int, ego_index: int, width: float,
+                 edges: np.ndarray, separators: Dict[int, LaneLineSpec], sides: Dict[str,
+                                                                                     list], add):
+    """Apply one merge/split event in place: a lane is added or dropped on one side.
+
+    Adding a lane shifts that side's edge line and curb outwards by one lane width over a taper
+    and starts a dashed separator at the old edge; dropping a lane ends the outermost separator
+    and shifts the edge inwards. The line that starts or ends lies in ``feature_window``.
+
+    Returns:
+        tuple: the event ``dict(kind, s, taper)``, the (possibly moved) ego lane index and the
+        (n,) lateral shift of that side's pavement edge.
+    """
+    kind = _choose(rng, ['add_right', 'drop_right', 'add_left', 'drop_left'],
+                   [0.4, 0.4, 0.1 if divided else 0.0, 0.1 if divided else 0.0])
+    right = kind.endswith('right')
+    side_lanes = lanes_total - opposing if right else lanes_total
+    if kind.startswith('drop') and side_lanes < 2:
+        kind = kind.replace('drop', 'add')
+    feature_s = rng.uniform(*feature_window)
+    taper = rng.uniform(*cfg.taper_length_range)
+    adding = kind.startswith('add')
+    event_s = feature_s - 0.8 * taper if adding else feature_s
+    outward = -1.0 if right else 1.0
+    ramp = smoothstep((s_grid - event_s) / taper)
+    if adding:
+        shift = outward * width * ramp
+        add(1, edges[-1] if right else edges[0], begin=feature_s)
+    else:
+        shift = -outward * width * ramp
+        separators[lanes_total - 1 if right else 1].s_end = event_s
+        if right and ego_index == lanes_total - 1:
+            ego_index -= 1
+        if not right and ego_index == opposing:
+            ego_index += 1
+    for line in sides['right' if right else 'left']:
+        if line is not None:
+            line.offset = line.offset + shift
+    return dict(kind=kind, s=float(event_s), taper=float(taper)), ego_index, shift
+
+
+def build_layout(rng: np.random.Generator, s_grid: np.ndarray, cfg,
+                 feature_window: Tuple[float, float]) -> LaneLayout:
+    """Sample a lane layout on the road ``s`` grid.
+
+    Args:
+        rng (np.random.Generator): the segment's generator.
+        s_grid (np.ndarray): (n,) arc lengths of the road tables.
+        cfg (SyntheticSceneConfig): lane counts, widths, probabilities.
+        feature_window (tuple[float, float]): ``s`` range where the line that starts (lane
+            added) or ends (lane dropped) in a merge/split event begins or ends.
+
+    Returns:
+        LaneLayout: lines and boundaries.
+    """
+    n = len(s_grid)
+    divided = rng.random() < cfg.divided_road_probability
+    lanes_total = int(rng.integers(cfg.lane_count_range[0], cfg.lane_count_range[1] + 1))
+    base_width = rng.uniform(*cfg.lane_width_range)
+    widths = np.clip(base_width + rng.uniform(-0.15, 0.15, lanes_total), *cfg.lane_width_range)
+    if divided:
+        opposing = 0
+    else:
+        opposing = int(rng.integers(1, max(1, lanes_total // 2) + 1))
+    # Lane boundaries from left to right. The centreline (d = 0) is the middle of our lanes for a
+    # divided road and the yellow centre line for a two-way road.
+    edges = np.concatenate([[0.0], -np.cumsum(widths)])
+    edges = edges + 0.5 * np.sum(widths) if divided else edges - edges[opposing]
+    ego_index = int(rng.integers(opposing, lanes_total))
+    dash_length = rng.uniform(*cfg.dash_length_range)
+    dash_period = dash_length + rng.uniform(*cfg.dash_gap_range)
+    stripe_width = rng.uniform(*cfg.stripe_width_range)
+    stripe_gap = rng.uniform(0.1, 0.2)
+    lines: List[LaneLineSpec] = []
+
+    def add(category: int,
+            offset: float,
+            begin: float = -np.inf,
+            end: float = np.inf,
+            width: float = stripe_width) -> LaneLineSpec:
+        line = LaneLineSpec(track_id=len(lines) + 1,
+                            category=category,
+                            offset=np.full(n, float(offset)),
+                            s_begin=begin,
+                            s_end=end,
+                            stripe_width=width,
+                            stripe_gap=stripe_gap,
+                            dash_length=dash_length,
+                            dash_period=dash_period,
+                            dash_phase=rng.uniform(0, dash_period),
+                            brightness=rng.uniform(0.75, 1.0))
+        lines.append(line)
+        return line
+
+    left_edge_line = right_edge_line = None
+    if divided:
+        if rng.random() < cfg.edge_line_probability:
+            left_edge_line = add(_choose(rng, [8, 2], [0.7, 0.3]), edges[0])
+    else:
+        if rng.random() < 0.5 * cfg.edge_line_probability:
+            left_edge_line = add(2, edges[0])
+    separators: Dict[int, LaneLineSpec] = {}
+    for boundary in range(1, lanes_total):
+        if not divided and boundary == opposing:
+            category = _choose(rng, [10, 8, 7, 9, 11, 12], [0.45, 0.15, 0.15, 0.1, 0.075, 0.075])
+            separators[boundary] = add(category, edges[boundary])
+        else:
+            category = _choose(rng, [1, 2, 4, 3, 5, 6], [0.8, 0.06, 0.05, 0.03, 0.03, 0.03])
+            separators[boundary] = add(category, edges[boundary])
+    if rng.random() < cfg.edge_line_probability:
+        right_edge_line = add(2, edges[-1])
+    shoulder_left = rng.uniform(*cfg.shoulder_range) if left_edge_line else 0.3
+    shoulder_right = rng.uniform(*cfg.shoulder_range) if right_edge_line else 0.3
+    pave_left = np.full(n, edges[0] + shoulder_left)
+    pave_right = np.full(n, edges[-1] - shoulder_right)
+    curb_width = rng.uniform(0.25, 0.4)
+    curb_left = add(20, pave_left[0], width=curb_width) if rng.random() < cfg.curb_probability \
+        else None
+    curb_right = add(21, pave_right[0], width=curb_width) if rng.random() < cfg.curb_probability \
+        else None
+    sidewalk_left = rng.uniform(*cfg.sidewalk_range) if curb_left else 0.0
+    sidewalk_right = rng.uniform(*cfg.sidewalk_range) if curb_right else 0.0
+    verge_left = sidewalk_left + rng.uniform(*cfg.verge_range)
+    verge_right = sidewalk_right + rng.uniform(*cfg.verge_range)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    lane_centres = np.repeat(centres[:, None], n, axis=1)
+    events: List[dict] = []
+    if rng.random() < cfg.merge_split_probability:
+        sides = dict(left=[left_edge_line, curb_left], right=[right_edge_line, curb_right])
+        event, ego_index, shift = _merge_split(rng, s_grid, cfg, feature_window, divided,
+                                               lanes_total, opposing, ego_index, base_width, edges,
+                                               separators, sides, add)
+        events.append(event)
+        if event['kind'].endswith('right'):
+            pave_right = pave_right + shift
+        else:
+            pave_left = pave_left + shift
+    corridor_left = pave_left + verge_left
+    corridor_right = pave_right - verge_right
+    return LaneLayout(lines=lines,
+                      pave_left=pave_left,
+                      pave_right=pave_right,
+                      corridor_left=corridor_left,
+                      corridor_right=corridor_right,
+                      sidewalk_left=sidewalk_left,
+                      sidewalk_right=sidewalk_right,
+                      ego_lane_centre=np.full(n, centres[ego_index]),
+                      lane_centres=lane_centres,
+                      divided=divided,
+                      events=events)

@@ -1,0 +1,172 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Evaluate a directory of OpenLane predictions against a GT directory, streaming.
+
+Frames are read, scored and dropped one at a time, optionally by a pool of worker processes
+fed in ordered chunks, so memory stays bounded whatever the number of frames: only the
+global sums and one error value per matched pair are kept. Results are accumulated in list
+order, so any worker count gives exactly the numbers of a single process.
+"""
+import multiprocessing
+import os.path as osp
+import sys
+from typing import Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
+
+from .openlane_eval import (OFFICIAL_MODE, OpenLaneFrameResult, OpenLaneInputError, check_eval_mode,
+                            evaluate_frame)
+from .openlane_io import (check_frame_join, frame_key, iter_chunks, json_path, list_json_files,
+                          load_gt_frame, load_pred_frame, read_frame_list)
+from .openlane_summary import OpenLaneAccumulator
+
+_MAX_LISTED = 10
+
+
+class DirEvalPlan(NamedTuple):
+    """What will be evaluated: frames (root-relative) and prediction files left out."""
+
+    frames: List[str]
+    ignored_predictions: List[str]
+
+
+def _name_some(items: Sequence[str]) -> str:
+    shown = ', '.join(items[:_MAX_LISTED])
+    return shown + (f' ... ({len(items)} in total)' if len(items) > _MAX_LISTED else '')
+
+
+def plan_dir_eval(gt_dir: str, pred_dir: str, test_list: Optional[str] = None) -> DirEvalPlan:
+    """Check that GT and predictions cover the frames to evaluate.
+
+    Without ``test_list`` every GT JSON under ``gt_dir`` is evaluated and every prediction
+    must have a GT. With it, the listed frames are evaluated and other prediction files are
+    ignored (reported in ``ignored_predictions``).
+
+    Args:
+        gt_dir (str): GT root (``<gt_dir>/validation/segment-.../<ts>.json``).
+        pred_dir (str): prediction root with the same relative paths.
+        test_list (str, optional): OpenLane list file, lines relative to both roots.
+
+    Returns:
+        DirEvalPlan: the frames (``.json`` paths relative to the roots) and ignored files.
+
+    Raises:
+        OpenLaneInputError: naming the frames whose GT or prediction is missing, or the
+            prediction files without GT.
+    """
+    pred_files = list_json_files(pred_dir)
+    if test_list is not None:
+        frames = [frame_key(line) + '.json' for line in read_frame_list(test_list)]
+        missing_gt = [f for f in frames if not osp.isfile(osp.join(gt_dir, f))]
+        if missing_gt:
+            raise OpenLaneInputError(f'{len(missing_gt)} frames of {test_list} have no GT '
+                                     f'JSON under {gt_dir}: {_name_some(missing_gt)}')
+    else:
+        frames = list_json_files(gt_dir)
+    wanted = set(frames)
+    present = set(pred_files)
+    missing = [f for f in frames if f not in present]
+    if missing:
+        raise OpenLaneInputError(f'predictions are missing for {len(missing)} of '
+                                 f'{len(frames)} frames under {pred_dir}: {_name_some(missing)}')
+    extra = [f for f in pred_files if f not in wanted]
+    if extra and test_list is None:
+        raise OpenLaneInputError(f'{len(extra)} prediction files under {pred_dir} have no GT '
+                                 f'JSON under {gt_dir}: {_name_some(extra)}')
+    return DirEvalPlan(frames, extra)
+
+
+def evaluate_frame_files(gt_path: str,
+                         pred_path: str,
+                         mode: str = OFFICIAL_MODE,
+                         decoder: str = 'fast') -> OpenLaneFrameResult:
+    """Read one GT and one prediction JSON and score the frame.
+
+    Args:
+        gt_path (str): GT JSON.
+        pred_path (str): prediction JSON.
+        mode (str): ``'official'`` or ``'bevlanedet'``.
+        decoder (str): GT JSON decoder, ``'fast'`` or ``'stdlib'``.
+
+    Returns:
+        OpenLaneFrameResult: the frame's counts and per-match errors.
+    """
+    gt = load_gt_frame(gt_path, decoder)
+    pred = load_pred_frame(pred_path)
+    mismatch = check_frame_join(gt, pred, pred_path)
+    if mismatch:
+        raise OpenLaneInputError(mismatch)
+    return evaluate_frame(gt.lanes,
+                          gt.visibility,
+                          gt.categories,
+                          pred.lanes,
+                          pred.categories,
+                          mode=mode,
+                          frame_name=pred_path)
+
+
+def _evaluate_chunk(job: Tuple[str, str, Sequence[str], str, str]) -> List[OpenLaneFrameResult]:
+    gt_dir, pred_dir, frames, mode, decoder = job
+    return [
+        evaluate_frame_files(json_path(gt_dir, f), json_path(pred_dir, f), mode, decoder)
+        for f in frames
+    ]
+
+
+def evaluate_openlane_dirs(
+    gt_dir: str,
+    pred_dir: str,
+    test_list: Optional[str] = None,
+    mode: str = OFFICIAL_MODE,
+    workers: int = 1,
+    decoder: str = 'fast',
+    chunk_size: int = 32,
+    progress: bool = True,
+    on_frame: Optional[Callable[[str, OpenLaneFrameResult],
+                                None]] = None) -> Tuple[Dict, DirEvalPlan]:
+    """Evaluate predictions in ``pred_dir`` against ``gt_dir`` (the official kit's
+    ``bench_one_submit``), streaming frames through ``workers`` processes.
+
+    Args:
+        gt_dir (str): GT root.
+        pred_dir (str): prediction root.
+        test_list (str, optional): OpenLane list file; all GT files when None.
+        mode (str): ``'official'`` (default) or ``'bevlanedet'``.
+        workers (int): worker processes; 1 evaluates in this process.
+        decoder (str): GT JSON decoder, ``'fast'`` or ``'stdlib'``.
+        chunk_size (int): frames per task sent to a worker.
+        progress (bool): show an mmengine progress bar on stderr.
+        on_frame (callable, optional): called as ``on_frame(frame, result)`` in list order.
+
+    Returns:
+        tuple[dict, DirEvalPlan]: the metrics of :meth:`OpenLaneAccumulator.summary` and the
+        evaluation plan (frames, ignored prediction files).
+    """
+    check_eval_mode(mode)
+    if workers < 1 or chunk_size < 1:
+        raise ValueError(f'workers and chunk_size must be >= 1, got {workers}, {chunk_size}')
+    plan = plan_dir_eval(gt_dir, pred_dir, test_list)
+    chunks = list(iter_chunks(plan.frames, chunk_size))
+    jobs = ((gt_dir, pred_dir, chunk, mode, decoder) for chunk in chunks)
+    accumulator = OpenLaneAccumulator()
+    bar = None
+    if progress and plan.frames:
+        from mmengine.utils import ProgressBar  # imported only when shown (~0.1 s)
+        bar = ProgressBar(len(plan.frames), file=sys.stderr)
+    pool = None
+    if workers > 1 and len(chunks) > 1:
+        method = 'fork' if 'fork' in multiprocessing.get_all_start_methods() else 'spawn'
+        pool = multiprocessing.get_context(method).Pool(min(workers, len(chunks)))
+    try:
+        results = pool.imap(_evaluate_chunk, jobs) if pool else map(_evaluate_chunk, jobs)
+        for chunk, chunk_results in zip(chunks, results):
+            for frame, result in zip(chunk, chunk_results):
+                accumulator.add(result)
+                if on_frame is not None:
+                    on_frame(frame, result)
+            if bar is not None:
+                bar.update(len(chunk))
+    finally:
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+    if bar is not None:
+        bar.file.write('\n')
+    return accumulator.summary(mode), plan

@@ -1,0 +1,237 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""OpenLane evaluation I/O: frame lists, GT and prediction JSON, prediction writing.
+
+Paths: a frame is named by its OpenLane ``file_path`` (``validation/segment-.../<ts>.jpg``);
+its GT and prediction files are ``<root>/<file_path with .json>``. :func:`frame_key` gives
+the extension-free form used to join lists, GT, predictions and data samples.
+
+Prediction JSON (the official format): ``{"file_path": ..., "lane_lines": [{"xyz": [[x, y, z],
+...], "category": int}, ...]}`` with ``xyz`` as [n, 3] ground-frame rows (x right, y forward,
+z up) in increasing y.
+"""
+import json
+import os
+import os.path as osp
+from typing import Iterator, List, NamedTuple, Optional, Sequence
+
+import numpy as np
+
+from ...structures.camera_frames import openlane_lane_to_ground
+from .openlane_eval import OpenLaneInputError
+from .openlane_gt_reader import read_openlane_gt
+
+
+class OpenLaneFrame(NamedTuple):
+    """Lanes of one frame in the ground frame, ready for :func:`evaluate_frame`.
+
+    Attributes:
+        file_path (str): OpenLane ``file_path`` of the frame.
+        lanes (list[np.ndarray]): per lane (n_i, 3) ground-frame points.
+        visibility (list[np.ndarray]): per lane (n_i,) visibility (all ones for predictions).
+        categories (list[int]): per lane category id.
+    """
+
+    file_path: str
+    lanes: List[np.ndarray]
+    visibility: List[np.ndarray]
+    categories: List[int]
+
+
+def frame_key(path: str) -> str:
+    """Join key of a frame: posix path without leading ``./`` and without extension."""
+    key = path.replace('\\', '/')
+    while key.startswith('./'):
+        key = key[2:]
+    return osp.splitext(key)[0]
+
+
+def json_path(root: str, file_path: str) -> str:
+    """``<root>/<file_path>`` with the image extension replaced by ``.json``."""
+    return osp.join(root, frame_key(file_path) + '.json')
+
+
+def read_frame_list(list_file: str) -> List[str]:
+    """Read an OpenLane list file (one ``validation/segment-.../<ts>.jpg`` per line).
+
+    Args:
+        list_file (str): path of the list.
+
+    Returns:
+        list[str]: the non-empty lines, stripped, in file order.
+
+    Raises:
+        OpenLaneInputError: if the file is missing, a line is absolute or repeats a frame.
+    """
+    if not osp.isfile(list_file):
+        raise OpenLaneInputError(f'frame list {list_file} does not exist')
+    with open(list_file, encoding='utf-8') as handle:
+        lines = [line.strip() for line in handle]
+    frames, seen = [], {}
+    for number, line in enumerate(lines, start=1):
+        if not line:
+            continue
+        if osp.isabs(line):
+            raise OpenLaneInputError(f'{list_file}:{number}: frame paths must be relative to '
+                                     f'the GT/prediction roots, got {line!r}')
+        key = frame_key(line)
+        if key in seen:
+            raise OpenLaneInputError(f'{list_file}:{number}: frame {line!r} already listed on '
+                                     f'line {seen[key]}')
+        seen[key] = number
+        frames.append(line)
+    return frames
+
+
+def list_json_files(root: str) -> List[str]:
+    """All ``*.json`` under ``root`` as sorted root-relative posix paths."""
+    if not osp.isdir(root):
+        raise OpenLaneInputError(f'directory {root} does not exist')
+    found = []
+    for directory, subdirs, files in os.walk(root):
+        subdirs.sort()
+        rel_dir = osp.relpath(directory, root)
+        for name in sorted(files):
+            if name.endswith('.json'):
+                found.append(osp.normpath(osp.join(rel_dir, name)).replace(os.sep, '/'))
+    return sorted(found)
+
+
+def _read_bytes(path: str, what: str) -> bytes:
+    try:
+        with open(path, 'rb') as handle:
+            return handle.read()
+    except FileNotFoundError:
+        raise OpenLaneInputError(f'{what} file {path} does not exist') from None
+
+
+def load_gt_frame(path: str, decoder: str = 'fast') -> OpenLaneFrame:
+    """Read an OpenLane GT JSON and convert its visible points to the ground frame.
+
+    Only points with visibility > 0 are kept (the first step of the official evaluation),
+    converted with :func:`openlane_lane_to_ground` (E' inv(M), DATA_AND_EVALUATION 1.4).
+
+    Args:
+        path (str): GT JSON file.
+        decoder (str): JSON decoder, ``'fast'`` or ``'stdlib'`` (see
+            :mod:`.openlane_gt_reader`).
+
+    Returns:
+        OpenLaneFrame: visible GT lanes (n_i, 3), their visibility values and categories.
+
+    Raises:
+        OpenLaneInputError: unreadable file, malformed JSON, missing fields, wrong shapes.
+    """
+    record = read_openlane_gt(_read_bytes(path, 'GT'), path, decoder)
+    counts = [xyz.shape[1] for xyz in record.xyz]
+    try:
+        ground = openlane_lane_to_ground(
+            np.concatenate(record.xyz, axis=1) if counts else np.zeros((3, 0)), record.extrinsic)
+    except ValueError as err:
+        raise OpenLaneInputError(f'{path}: {err}') from None
+    lanes = np.split(ground, np.cumsum(counts)[:-1]) if counts else []
+    return OpenLaneFrame(record.file_path, lanes, record.visibility, record.categories)
+
+
+def _field(container: dict, name: str, source: str):
+    if name not in container:
+        raise OpenLaneInputError(f'{source}: missing field "{name}"')
+    return container[name]
+
+
+def parse_pred_frame(content, source: str) -> OpenLaneFrame:
+    """Validate a decoded prediction JSON object.
+
+    Args:
+        content: the decoded JSON value.
+        source (str): name used in error messages.
+
+    Returns:
+        OpenLaneFrame: predicted lanes (m_j, 3) with all-ones visibility.
+
+    Raises:
+        OpenLaneInputError: naming the file, lane and field that is wrong.
+    """
+    if not isinstance(content, dict):
+        raise OpenLaneInputError(f'{source}: top level must be a JSON object')
+    lanes_json = _field(content, 'lane_lines', source)
+    if not isinstance(lanes_json, list):
+        raise OpenLaneInputError(f'{source}: "lane_lines" must be a list')
+    file_path = content.get('file_path', '')
+    if not isinstance(file_path, str):
+        raise OpenLaneInputError(f'{source}: "file_path" must be a string')
+    lanes, categories = [], []
+    for idx, lane in enumerate(lanes_json):
+        where = f'{source}: lane_lines[{idx}]'
+        if not isinstance(lane, dict):
+            raise OpenLaneInputError(f'{where} is not an object')
+        try:
+            points = np.asarray(_field(lane, 'xyz', where), dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise OpenLaneInputError(f'{where}.xyz is not a number array: {err}') from None
+        if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
+            raise OpenLaneInputError(f'{where}.xyz must be a non-empty [n, 3] list of '
+                                     f'[x, y, z] ground-frame rows, got shape {points.shape}')
+        if not np.isfinite(points).all():
+            raise OpenLaneInputError(f'{where}.xyz has NaN/inf coordinates')
+        category = _field(lane, 'category', where)
+        if not isinstance(category, int) or isinstance(category, bool):
+            raise OpenLaneInputError(f'{where}.category must be an integer, got {category!r}')
+        lanes.append(points)
+        categories.append(category)
+    return OpenLaneFrame(file_path, lanes, [np.ones(len(lane)) for lane in lanes], categories)
+
+
+def load_pred_frame(path: str) -> OpenLaneFrame:
+    """Read and validate one prediction JSON (see :func:`parse_pred_frame`)."""
+    data = _read_bytes(path, 'prediction')
+    try:
+        content = json.loads(data)
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise OpenLaneInputError(f'{path}: malformed JSON: {err}') from None
+    return parse_pred_frame(content, path)
+
+
+def pred_frame_to_json(file_path: str, lanes: Sequence[np.ndarray],
+                       categories: Sequence[int]) -> dict:
+    """Official prediction JSON object for one frame.
+
+    Args:
+        file_path (str): OpenLane ``file_path`` of the frame.
+        lanes (Sequence[np.ndarray]): per lane (m_j, 3) ground-frame points; written sorted
+            by increasing y (stable), as the official format requires.
+        categories (Sequence[int]): per lane category id.
+
+    Returns:
+        dict: ``{'file_path', 'lane_lines': [{'xyz': [[x, y, z], ...], 'category'}]}``.
+    """
+    lane_lines = []
+    for lane, category in zip(lanes, categories):
+        lane = np.asarray(lane, dtype=np.float64).reshape(-1, 3)
+        lane = lane[np.argsort(lane[:, 1], kind='stable')]
+        lane_lines.append(dict(xyz=lane.tolist(), category=int(category)))
+    return dict(file_path=file_path, lane_lines=lane_lines)
+
+
+def write_pred_frame(pred_dir: str, file_path: str, lanes: Sequence[np.ndarray],
+                     categories: Sequence[int]) -> str:
+    """Write one official prediction JSON at ``<pred_dir>/<file_path>.json``; return its path."""
+    path = json_path(pred_dir, file_path)
+    os.makedirs(osp.dirname(path), exist_ok=True)
+    with open(path, 'w', encoding='utf-8') as handle:
+        json.dump(pred_frame_to_json(file_path, lanes, categories), handle, separators=(',', ':'))
+    return path
+
+
+def iter_chunks(items: Sequence, chunk_size: int) -> Iterator[Sequence]:
+    """Consecutive slices of ``items`` of at most ``chunk_size`` elements."""
+    for start in range(0, len(items), chunk_size):
+        yield items[start:start + chunk_size]
+
+
+def check_frame_join(gt_frame: OpenLaneFrame, pred_frame: OpenLaneFrame,
+                     pred_path: str) -> Optional[str]:
+    """The error message if a prediction's ``file_path`` names another frame, else None."""
+    if pred_frame.file_path and frame_key(pred_frame.file_path) != frame_key(gt_frame.file_path):
+        return (f'{pred_path}: file_path {pred_frame.file_path!r} does not match the GT '
+                f'file_path {gt_frame.file_path!r} of the same relative path')
+    return None

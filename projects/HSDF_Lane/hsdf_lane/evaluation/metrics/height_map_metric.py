@@ -1,0 +1,102 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""``HeightMapMetric``: MAE / RMSE / threshold accuracy of the dense BEV height map."""
+from collections import OrderedDict
+from typing import Dict, Mapping, Optional, Sequence, Union
+
+import numpy as np
+from mmengine.evaluator import BaseMetric
+from mmengine.logging import print_log
+
+from ...registry import METRICS
+from ...structures.bev_grid import BEVGrid
+from ..functional import (HEIGHT_ACCURACY_THRESHOLDS, height_map_error_sums,
+                          summarize_height_map_sums)
+from .sample_fields import as_sample_dict, sample_field, sample_name, to_numpy
+
+
+@METRICS.register_module()
+class HeightMapMetric(BaseMetric):
+    """Height-map errors over valid GT cells, pooled over all frames (DATA_AND_EVALUATION 4).
+
+    Reports ``MAE`` and ``RMSE`` (metres), ``acc_<t>`` (fraction of cells with |error| < t)
+    and ``cells`` for the whole grid, and the same under ``close/`` (cells whose forward
+    centre is at most ``close_range``) and ``far/``. Frames are deduplicated by
+    ``file_path``, and only per-frame sums are collected, so distributed runs are exact.
+
+    Args:
+        bev_grid (dict | BEVGrid): the BEV grid of the height maps.
+        close_range (float): close/far split in metres on the cell's forward centre.
+            Defaults to 40, the split of the OpenLane protocol.
+        thresholds (Sequence[float]): accuracy thresholds in metres.
+        collect_device (str): ``'cpu'`` or ``'gpu'``.
+        prefix (str, optional): metric-name prefix; defaults to ``'height_map'``.
+    """
+
+    default_prefix = 'height_map'
+
+    def __init__(self,
+                 bev_grid: Union[dict, BEVGrid],
+                 close_range: float = 40.0,
+                 thresholds: Sequence[float] = HEIGHT_ACCURACY_THRESHOLDS,
+                 collect_device: str = 'cpu',
+                 prefix: Optional[str] = None) -> None:
+        super().__init__(collect_device=collect_device, prefix=prefix)
+        self.bev_grid = BEVGrid.from_cfg(bev_grid)
+        self.thresholds = tuple(float(t) for t in thresholds)
+        close_rows = self.bev_grid.row_centers() <= close_range
+        close = np.repeat(close_rows[:, None], self.bev_grid.num_cols, axis=1)
+        self.regions = OrderedDict(close=close, far=~close)
+
+    def process(self, data_batch, data_samples: Sequence) -> None:
+        """Accumulate the error sums of every sample.
+
+        Args:
+            data_batch: the batch (unused).
+            data_samples (Sequence[dict]): with ``pred_height_map.height`` (1, H, W) and
+                ``gt_height_map.height`` / ``gt_height_map.mask`` (1, H, W).
+        """
+        for sample in data_samples:
+            sample = as_sample_dict(sample)
+            name = sample_name(sample)
+            pred = sample_field(sample, 'pred_height_map', name)
+            gt = sample_field(sample, 'gt_height_map', name)
+            for field, container, key in (('pred_height_map', pred, 'height'),
+                                          ('gt_height_map', gt, 'height'), ('gt_height_map', gt,
+                                                                            'mask')):
+                if key not in container:
+                    raise ValueError(f'{name}: {field} has no "{key}"')
+            pred_height = to_numpy(pred['height'])
+            if pred_height.shape[-2:] != self.bev_grid.shape:
+                raise ValueError(f'{name}: height map shape {pred_height.shape} does not match '
+                                 f'the BEV grid {self.bev_grid.shape}')
+            try:
+                sums = height_map_error_sums(pred_height, to_numpy(gt['height']),
+                                             to_numpy(gt['mask']), self.regions, self.thresholds)
+            except ValueError as err:
+                raise ValueError(f'{name}: {err}') from None
+            self.results.append(dict(key=name, sums=sums))
+
+    def compute_metrics(self, results: list) -> Dict[str, float]:
+        """Pool the sums of unique frames.
+
+        Returns:
+            dict[str, float]: ``MAE``, ``RMSE``, ``acc_<t>``, ``cells`` and the same under
+            ``close/`` and ``far/``.
+        """
+        unique: Dict[str, Mapping] = OrderedDict()
+        for item in results:
+            unique.setdefault(item['key'], item['sums'])
+        if len(unique) < len(results):
+            print_log(f'HeightMapMetric: dropped {len(results) - len(unique)} repeated frames',
+                      logger='current')
+        metrics = {}
+        for region in ('all', ) + tuple(self.regions):
+            total = np.zeros(3 + len(self.thresholds))
+            for sums in unique.values():
+                total += sums[region]
+            prefix = '' if region == 'all' else f'{region}/'
+            metrics.update({
+                prefix + key: value
+                for key, value in summarize_height_map_sums(total, self.thresholds).items()
+            })
+        return metrics

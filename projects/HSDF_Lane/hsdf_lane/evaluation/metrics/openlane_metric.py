@@ -1,0 +1,169 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""``OpenLaneMetric``: the official OpenLane 3D-lane metric as an mmengine metric."""
+import os.path as osp
+from collections import OrderedDict
+from typing import Dict, Optional, Sequence
+
+import numpy as np
+from mmengine.evaluator import BaseMetric
+from mmengine.logging import print_log
+
+from ...registry import METRICS
+from ..functional import (OFFICIAL_MODE, OpenLaneAccumulator, check_eval_mode, evaluate_frame,
+                          frame_key, json_path, load_gt_frame, read_frame_list, write_pred_frame)
+from .sample_fields import (as_sample_dict, gt_lanes, lane_points, lane_vector, sample_field,
+                            sample_name)
+
+
+@METRICS.register_module()
+class OpenLaneMetric(BaseMetric):
+    """Official OpenLane 3D-lane metric (F1, recall, precision, category accuracy, x/z errors).
+
+    Every frame is scored in :meth:`process` with
+    :func:`~projects.HSDF_Lane.hsdf_lane.evaluation.functional.evaluate_frame` and only its
+    sums and per-match errors travel to rank 0, keyed by ``file_path``. :meth:`compute_metrics`
+    drops repeated frames (the padding of distributed samplers), then aggregates exactly like
+    one process: counts are summed and the errors averaged over matched pairs, so the result
+    does not depend on the world size.
+
+    Args:
+        mode (str): ``'official'`` (default) or ``'bevlanedet'``.
+        data_root (str, optional): root that ``scenario_lists`` and ``gt_dir`` are relative to.
+        scenario_lists (dict[str, str], optional): name -> OpenLane list file, e.g.
+            ``dict(up_down='lane3d_1000/test/1000_up_down.txt', ...)``; each adds the metrics
+            of its frames under ``<name>/...``. The whole set is reported without a name.
+        gt_dir (str, optional): read GT from ``<gt_dir>/<file_path>.json`` (official JSON,
+            converted with ``openlane_lane_to_ground``) instead of ``gt_lanes_3d``.
+        score_threshold (float, optional): drop predicted lanes whose score is below it
+            (the official format has no scores; by default every predicted lane counts).
+        format_only (bool): only write official prediction JSONs to ``outfile_prefix``.
+        outfile_prefix (str, optional): output directory of ``format_only``.
+        json_decoder (str): GT JSON decoder for ``gt_dir``, ``'fast'`` or ``'stdlib'``.
+        collect_device (str): ``'cpu'`` or ``'gpu'`` for collecting results across ranks.
+        prefix (str, optional): metric-name prefix; defaults to ``'openlane'``.
+    """
+
+    default_prefix = 'openlane'
+
+    def __init__(self,
+                 mode: str = OFFICIAL_MODE,
+                 data_root: Optional[str] = None,
+                 scenario_lists: Optional[Dict[str, str]] = None,
+                 gt_dir: Optional[str] = None,
+                 score_threshold: Optional[float] = None,
+                 format_only: bool = False,
+                 outfile_prefix: Optional[str] = None,
+                 json_decoder: str = 'fast',
+                 collect_device: str = 'cpu',
+                 prefix: Optional[str] = None) -> None:
+        super().__init__(collect_device=collect_device, prefix=prefix)
+        self.mode = check_eval_mode(mode)
+        self.data_root = data_root
+        self.gt_dir = self._resolve(gt_dir) if gt_dir else None
+        self.scenario_lists = OrderedDict(
+            (name, self._resolve(path)) for name, path in (scenario_lists or {}).items())
+        for name, path in self.scenario_lists.items():
+            if not osp.isfile(path):
+                raise ValueError(f'OpenLaneMetric: scenario list {name!r} ({path}) not found')
+        if format_only and not outfile_prefix:
+            raise ValueError('OpenLaneMetric: format_only=True needs outfile_prefix')
+        self.score_threshold = score_threshold
+        self.format_only = format_only
+        self.outfile_prefix = outfile_prefix
+        self.json_decoder = json_decoder
+
+    def _resolve(self, path: str) -> str:
+        return path if osp.isabs(path) or not self.data_root else osp.join(self.data_root, path)
+
+    def _predictions(self, sample: dict, name: str):
+        instances = sample_field(sample, 'pred_lanes_3d', name)
+        lanes = lane_points(instances, 'pred_lanes_3d', name)
+        labels = lane_vector(instances, 'labels', 'pred_lanes_3d', name, len(lanes), np.int64)
+        if self.score_threshold is not None:
+            scores = lane_vector(instances, 'scores', 'pred_lanes_3d', name, len(lanes))
+            keep = scores >= self.score_threshold
+            lanes = [lane for lane, kept in zip(lanes, keep) if kept]
+            labels = labels[keep]
+        return lanes, labels.tolist()
+
+    def process(self, data_batch, data_samples: Sequence) -> None:
+        """Score every sample of the batch (or keep its predictions with ``format_only``).
+
+        Args:
+            data_batch: the batch from the dataloader (unused).
+            data_samples (Sequence[dict]): model outputs as dicts with ``pred_lanes_3d``
+                (points list of (m_j, 3), labels (M,), scores (M,)), ``gt_lanes_3d``
+                (points, visibility, labels) unless ``gt_dir`` is set, and ``file_path``.
+        """
+        for sample in data_samples:
+            sample = as_sample_dict(sample)
+            name = sample_name(sample)
+            pred, categories = self._predictions(sample, name)
+            if self.format_only:
+                self.results.append(
+                    dict(key=frame_key(name), file_path=name, lanes=pred, categories=categories))
+                continue
+            if self.gt_dir is not None:
+                gt = load_gt_frame(json_path(self.gt_dir, name), self.json_decoder)
+                gt_points, gt_vis, gt_cats = gt.lanes, gt.visibility, gt.categories
+            else:
+                gt_points, gt_vis, gt_cats = gt_lanes(sample, name)
+            result = evaluate_frame(gt_points,
+                                    gt_vis,
+                                    gt_cats,
+                                    pred,
+                                    categories,
+                                    mode=self.mode,
+                                    frame_name=name)
+            self.results.append(dict(key=frame_key(name), result=result))
+
+    def _unique(self, results: list) -> list:
+        unique = OrderedDict()
+        for item in results:
+            unique.setdefault(item['key'], item)
+        if len(unique) < len(results):
+            print_log(
+                f'OpenLaneMetric: dropped {len(results) - len(unique)} repeated frames '
+                '(distributed padding or duplicate samples)',
+                logger='current')
+        return list(unique.values())
+
+    def compute_metrics(self, results: list) -> Dict[str, float]:
+        """Aggregate the collected frames over the whole set and each scenario list.
+
+        Returns:
+            dict[str, float]: ``F1``, ``recall``, ``precision``, ``category_accuracy``,
+            ``x_error_close`` ... and the raw sums for the whole set, the same under
+            ``<scenario>/`` for every scenario list (``{}`` with ``format_only``).
+        """
+        results = self._unique(results)
+        if self.format_only:
+            for item in results:
+                write_pred_frame(self.outfile_prefix, item['file_path'], item['lanes'],
+                                 item['categories'])
+            print_log(
+                f'OpenLaneMetric: wrote {len(results)} prediction JSONs to '
+                f'{self.outfile_prefix}',
+                logger='current')
+            return {}
+        metrics = self._summary('', results)
+        for name, list_file in self.scenario_lists.items():
+            wanted = {frame_key(line) for line in read_frame_list(list_file)}
+            selected = [item for item in results if item['key'] in wanted]
+            if len(selected) < len(wanted):
+                print_log(
+                    f'OpenLaneMetric: {len(wanted) - len(selected)} of {len(wanted)} '
+                    f'frames of scenario {name!r} were not evaluated',
+                    logger='current',
+                    level=30)
+            metrics.update(self._summary(f'{name}/', selected))
+        return metrics
+
+    def _summary(self, prefix: str, results: list) -> Dict[str, float]:
+        accumulator = OpenLaneAccumulator()
+        for item in results:
+            accumulator.add(item['result'])
+        return {
+            prefix + key: value
+            for key, value in accumulator.summary(self.mode).items() if value is not None
+        }

@@ -1,0 +1,137 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Parity with the official OpenLane kit on the shared synthetic fixture.
+
+``shared/fixtures/openlane_eval`` holds 300 synthetic GT/prediction frames (edge cases and
+tie-sensitive assignments included) and the outputs of the unmodified official kit for them:
+per frame (``official_per_frame.json``) and per list (``official_results.json``). The
+functional core, the CLI and ``OpenLaneMetric`` must reproduce every count exactly and every
+error within 1e-9.
+"""
+import json
+import os
+import subprocess
+import sys
+import tarfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from projects.HSDF_Lane.hsdf_lane.evaluation import OpenLaneMetric
+from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (evaluate_frame_files, json_path,
+                                                                load_gt_frame, load_pred_frame,
+                                                                read_frame_list)
+
+REPO_ROOT = Path(__file__).resolve().parents[3]
+FIXTURE_DIR = Path(os.environ.get('HSDF_SHARED_DIR', REPO_ROOT.parent / 'shared')) / \
+    'fixtures' / 'openlane_eval'
+COUNT_KEYS = ('recall_tp', 'precision_tp', 'category_hits', 'gt_count', 'pred_count', 'match_count')
+RATE_KEYS = ('F1', 'recall', 'precision', 'category_accuracy', 'x_error_close', 'x_error_far',
+             'z_error_close', 'z_error_far')
+FRAME_ERROR_KEYS = ('x_error_close', 'x_error_far', 'z_error_close', 'z_error_far')
+FRAME_COUNT_KEYS = dict(recall_tp='r_lane',
+                        precision_tp='p_lane',
+                        category_hits='c_lane',
+                        gt_count='cnt_gt',
+                        pred_count='cnt_pred',
+                        match_count='match_num')
+
+
+@pytest.fixture(scope='module')
+def fixture_root(tmp_path_factory):
+    archive = FIXTURE_DIR / 'openlane_eval_public.tar.gz'
+    if not archive.is_file():
+        pytest.skip(f'shared OpenLane evaluation fixture not found at {archive}')
+    target = tmp_path_factory.mktemp('openlane_eval')
+    with tarfile.open(archive) as tar:
+        tar.extractall(target, **({'filter': 'data'} if hasattr(tarfile, 'data_filter') else {}))
+    return target / 'openlane_eval_public'
+
+
+@pytest.fixture(scope='module')
+def official():
+    with open(FIXTURE_DIR / 'official_results.json') as handle:
+        results = json.load(handle)['lists']
+    with open(FIXTURE_DIR / 'official_per_frame.json') as handle:
+        frames = json.load(handle)['frames']
+    return results, frames
+
+
+def assert_list_parity(ours: dict, reference: dict, label: str) -> None:
+    for key in COUNT_KEYS:
+        assert ours[key] == reference[key], f'{label}: {key} {ours[key]} != {reference[key]}'
+    assert ours['frames'] == reference['frames'], label
+    for key in RATE_KEYS:
+        assert abs(ours[key] - reference[key]) <= 1e-9, f'{label}: {key}'
+
+
+@pytest.mark.parametrize('decoder', ['fast', 'stdlib'])
+def test_every_frame_matches_the_kit(fixture_root, official, decoder):
+    _, frames = official
+    assert len(frames) == 300
+    assert sum(frame['tie_sensitive'] for frame in frames) >= 10
+    for frame in frames:
+        rel = frame['file_path']
+        result = evaluate_frame_files(json_path(fixture_root / 'gt', rel),
+                                      json_path(fixture_root / 'pred', rel),
+                                      decoder=decoder)
+        for ours, theirs in FRAME_COUNT_KEYS.items():
+            assert getattr(result, ours) == frame[theirs], f'{rel}: {ours}'
+        for key in FRAME_ERROR_KEYS:
+            np.testing.assert_allclose(getattr(result, key),
+                                       frame[key],
+                                       rtol=0,
+                                       atol=1e-9,
+                                       err_msg=f'{rel}: {key}')
+
+
+@pytest.mark.parametrize('list_name,workers', [('test_list', 1), ('test_list', 2), ('curve', 1),
+                                               ('up_down', 2)])
+def test_cli_matches_the_kit(fixture_root, official, tmp_path, list_name, workers):
+    results, _ = official
+    reference = results[list_name]
+    out = tmp_path / 'metrics.json'
+    command = [
+        sys.executable,
+        str(REPO_ROOT / 'tools' / 'eval_openlane.py'), '--gt-dir',
+        str(fixture_root / 'gt'), '--pred-dir',
+        str(fixture_root / 'pred'), '--test-list',
+        str(fixture_root / reference['list_file']), '--workers',
+        str(workers), '--chunk-size', '16', '--no-progress', '--out',
+        str(out)
+    ]
+    completed = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert completed.returncode == 0, completed.stderr
+    assert 'F1' in completed.stdout and 'match_count' in completed.stdout
+    assert_list_parity(json.loads(out.read_text()), reference, f'CLI {list_name}')
+
+
+@pytest.mark.parametrize('gt_source', ['gt_dir', 'samples'])
+def test_metric_matches_the_kit_on_every_list(fixture_root, official, gt_source):
+    results, _ = official
+    metric = OpenLaneMetric(data_root=str(fixture_root),
+                            scenario_lists=dict(curve='curve.txt', up_down='up_down.txt'),
+                            gt_dir='gt' if gt_source == 'gt_dir' else None)
+    samples = []
+    for rel in read_frame_list(str(fixture_root / 'test_list.txt')):
+        pred = load_pred_frame(json_path(fixture_root / 'pred', rel))
+        sample = dict(file_path=rel,
+                      pred_lanes_3d=dict(points=pred.lanes, labels=np.array(pred.categories)))
+        if gt_source == 'samples':
+            gt = load_gt_frame(json_path(fixture_root / 'gt', rel))
+            sample['gt_lanes_3d'] = dict(points=gt.lanes,
+                                         visibility=gt.visibility,
+                                         labels=np.array(gt.categories))
+        samples.append(sample)
+    # Two ranks' worth of overlapping batches: repeated frames must not count twice.
+    metric.process({}, samples[:170])
+    metric.process({}, samples[150:])
+    metrics = metric.evaluate(len(metric.results))
+    for name, reference in results.items():
+        prefix = 'openlane/' if name == 'test_list' else f'openlane/{name}/'
+        ours = {
+            key[len(prefix):]: value
+            for key, value in metrics.items()
+            if key.startswith(prefix) and '/' not in key[len(prefix):]
+        }
+        assert_list_parity(ours, reference, f'metric {name}')

@@ -1,0 +1,109 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Time the OpenLane data pipeline per frame on one CPU core: each transform, the training
+targets alone (height map + BEV + 2D) and the whole pipeline.
+
+Usage (on a synthetic set from ``tools/create_synthetic_openlane.py`` or real OpenLane):
+    python tools/benchmarks/benchmark_data_pipeline.py DATA_ROOT [--split training] \
+        [--ann-file openlane_lane3d_1000_infos_training.pkl] [--num-frames 50] [--repeats 3]
+"""
+import os
+
+for _name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ[_name] = '1'
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+from collections import OrderedDict  # noqa: E402
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from projects.HSDF_Lane.hsdf_lane import datasets  # noqa: E402,F401  (registers the classes)
+from projects.HSDF_Lane.hsdf_lane.registry import DATASETS, TRANSFORMS  # noqa: E402
+
+BEV_GRID = dict(forward_range=(3., 103.), lateral_range=(-12., 12.), resolution=0.5)
+TARGET_STAGES = ('LoadLaneHeightMap', 'GenerateBEVLaneTargets', 'GenerateImageLaneTargets')
+
+
+def train_pipeline(size):
+    """The training pipeline of the dataset configs."""
+    return [
+        dict(type='LoadLaneImageFromFile'),
+        dict(type='LoadLaneHeightMap', bev_grid=BEV_GRID),
+        dict(type='LaneResize', size=size),
+        dict(type='LanePhotoMetricAug'),
+        dict(type='GenerateBEVLaneTargets',
+             bev_grid=BEV_GRID,
+             heatmap_sigma=2.0,
+             heatmap_radius=6,
+             min_lane_length=3.0),
+        dict(type='GenerateImageLaneTargets', output_size=(144, 256), thickness=3),
+        dict(type='PackLaneInputs'),
+    ]
+
+
+def parse_args() -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description='Benchmark the lane data pipeline')
+    parser.add_argument('data_root', help='OpenLane-layout root')
+    parser.add_argument('--split', default='training')
+    parser.add_argument('--version', default='lane3d_1000')
+    parser.add_argument('--ann-file', default='', help='info file (default: scan the JSONs)')
+    parser.add_argument('--num-frames', type=int, default=50)
+    parser.add_argument('--repeats', type=int, default=3)
+    parser.add_argument('--size', type=int, nargs=2, default=(600, 800), help='network input h w')
+    return parser.parse_args()
+
+
+def main() -> None:
+    args = parse_args()
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    start = time.perf_counter()
+    dataset = DATASETS.build(
+        dict(type='OpenLaneDataset',
+             data_root=args.data_root,
+             split=args.split,
+             version=args.version,
+             ann_file=args.ann_file,
+             bev_grid=BEV_GRID))
+    startup = time.perf_counter() - start
+    transforms = [TRANSFORMS.build(cfg) for cfg in train_pipeline(tuple(args.size))]
+    names = ['get_data_info'] + [type(t).__name__ for t in transforms]
+    num_frames = min(args.num_frames, len(dataset))
+    if num_frames == 0:
+        raise SystemExit(f'no frames under {args.data_root}')
+    np.random.seed(0)
+    times = OrderedDict((name, []) for name in names)
+    lanes_per_frame, image_shape = [], None
+    for repeat in range(args.repeats + 1):  # the first pass warms caches and is not counted
+        for index in range(num_frames):
+            tick = time.perf_counter()
+            results = dataset.get_data_info(index)
+            stage_times = [time.perf_counter() - tick]
+            for transform in transforms:
+                tick = time.perf_counter()
+                results = transform(results)
+                stage_times.append(time.perf_counter() - tick)
+            if repeat > 0:
+                for name, value in zip(names, stage_times):
+                    times[name].append(value * 1e3)
+                if repeat == 1:
+                    lanes_per_frame.append(len(results['data_samples'].gt_lanes_3d))
+                    image_shape = results['data_samples'].ori_shape
+    per_frame = {name: np.asarray(values) for name, values in times.items()}
+    targets = sum(per_frame[name] for name in TARGET_STAGES)
+    total = sum(per_frame.values())
+    print(f'data_root={args.data_root} split={args.split} frames={num_frames} '
+          f'repeats={args.repeats} lanes/frame={np.mean(lanes_per_frame):.1f} '
+          f'image={image_shape} -> {tuple(args.size)} '
+          f'threads=1 startup={startup * 1e3:.0f} ms ({len(dataset)} frames)')
+    print(f'{"stage":<28}{"mean ms":>10}{"median ms":>11}')
+    for name, values in per_frame.items():
+        print(f'{name:<28}{values.mean():>10.3f}{np.median(values):>11.3f}')
+    print(f'{"targets (height+BEV+2D)":<28}{targets.mean():>10.3f}{np.median(targets):>11.3f}')
+    print(f'{"whole pipeline":<28}{total.mean():>10.3f}{np.median(total):>11.3f}')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,141 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""CPU latency and FLOPs of HSDF-Lane ``predict`` (600 x 800, batch 1).
+
+Prints, for the base and FPN models, the median latency of ``predict`` split into backbone
+(+ neck), view transform (sampling, HSDF MLP, rendering), heatmap head + LSPE, transformer,
+BEV lane head and post-processing, and the multiply-accumulates counted by mmengine's
+complexity analysis (``FlopAnalyzer``, one fused multiply-add = one "flop", the convention of
+the paper's Table S-eff), with and without the 2D auxiliary head.
+
+Reference (OFFICIAL_IMPLEMENTATION.md 1.15, quoted, not measured here): the official base
+model needs 269.55 G MACs per image with its 2D head (backbone 31.9 G, transformer 109.6 G,
+lane head 37.4 G, HSDF MLP 37.4 G, heatmap head 22.7 G, 2D head 20.4 G, BEV smoothing 10.2 G)
+and takes a median 7.4 s per image on 2 CPU cores.
+
+Usage:
+    python tools/benchmarks/benchmark_model.py [--models base fpn] [--repeats 3] [--threads 2]
+        [--official]
+"""
+import argparse
+import statistics
+import time
+from collections import defaultdict
+from typing import Dict, List
+
+import torch
+from mmengine.analysis import FlopAnalyzer
+from mmengine.registry import init_default_scope
+from torch import nn
+
+from projects.HSDF_Lane.hsdf_lane.registry import MODELS
+from projects.HSDF_Lane.hsdf_lane.testing import create_lane_inputs, get_model_cfg
+
+MODEL_BASES = dict(base='hsdf-lane_r50.py', fpn='hsdf-lane_r50-fpn.py')
+STAGES = dict(backbone='backbone', neck='backbone', view_transform='view transform',
+              heatmap_head='heatmap + LSPE', lspe='heatmap + LSPE', transformer='transformer',
+              lane_head='lane head')
+
+
+class StageTimer:
+    """Accumulates wall time per stage with forward hooks on the detector's children."""
+
+    def __init__(self, model: nn.Module) -> None:
+        self.times: Dict[str, float] = defaultdict(float)
+        self._start: Dict[str, float] = {}
+        for name, child in model.named_children():
+            if name in STAGES:
+                child.register_forward_pre_hook(self._pre_hook(name))
+                child.register_forward_hook(self._post_hook(name))
+        post = model.post_processor
+        original = post.__call__.__func__
+
+        def timed_call(processor, outputs):
+            start = time.perf_counter()
+            result = original(processor, outputs)
+            self.times['post-processing'] += time.perf_counter() - start
+            return result
+
+        type(post).__call__ = timed_call
+
+    def _pre_hook(self, name):
+        def hook(module, args):
+            self._start[name] = time.perf_counter()
+        return hook
+
+    def _post_hook(self, name):
+        def hook(module, args, output):
+            self.times[STAGES[name]] += time.perf_counter() - self._start[name]
+        return hook
+
+
+class TensorForward(nn.Module):
+    """``model._forward`` as a module of images only, for the FLOP counter."""
+
+    def __init__(self, model: nn.Module, samples, with_aux: bool) -> None:
+        super().__init__()
+        self.model, self.samples, self.with_aux = model, samples, with_aux
+
+    def forward(self, images: torch.Tensor):
+        out = self.model._forward(images, self.samples, with_aux=self.with_aux)
+        keys = ['seg', 'embedding', 'offset', 'height', 'heatmap']
+        keys += ['seg_2d', 'embedding_2d'] if self.with_aux else []
+        return tuple(out[key] for key in keys)
+
+
+def count_macs(model: nn.Module, images: torch.Tensor, samples, with_aux: bool):
+    analyzer = FlopAnalyzer(TensorForward(model, samples, with_aux), (images, ))
+    analyzer.unsupported_ops_warnings(False)
+    analyzer.uncalled_modules_warnings(False)
+    by_module = analyzer.by_module()
+    return analyzer.total(), {name: by_module.get(f'model.{name}', 0)
+                              for name, _ in model.named_children()}
+
+
+def benchmark(name: str, repeats: int, official: bool) -> None:
+    cfg = get_model_cfg(MODEL_BASES[name], official=official)
+    model = MODELS.build(cfg).eval()
+    images, samples = create_lane_inputs(cfg.bev_grid, cfg.input_size, batch_size=1)
+    timer = StageTimer(model)
+    totals: List[float] = []
+    stage_runs: List[Dict[str, float]] = []
+    with torch.no_grad():
+        model.predict(images, [s.clone() for s in samples])  # warm-up
+        for _ in range(repeats):
+            timer.times.clear()
+            start = time.perf_counter()
+            model.predict(images, [s.clone() for s in samples])
+            totals.append(time.perf_counter() - start)
+            stage_runs.append(dict(timer.times))
+        macs_aux, per_module = count_macs(model, images, samples, with_aux=True)
+        macs_predict, _ = count_macs(model, images, samples, with_aux=False)
+    switches = 'official switches' if official else 'paper switches'
+    print(f'\n== {name} ({MODEL_BASES[name]}, {switches}), 1 x 3 x {cfg.input_size[0]} x '
+          f'{cfg.input_size[1]}, {torch.get_num_threads()} threads')
+    print(f'predict latency: median {statistics.median(totals):.2f} s over {repeats} runs')
+    for stage in ['backbone', 'view transform', 'heatmap + LSPE', 'transformer', 'lane head',
+                  'post-processing']:
+        median = statistics.median(run.get(stage, 0.0) for run in stage_runs)
+        print(f'  {stage:<16} {median:7.3f} s')
+    print(f'MACs with the 2D head (train graph): {macs_aux / 1e9:.2f} G; '
+          f'predict (no 2D head): {macs_predict / 1e9:.2f} G')
+    for module, macs in per_module.items():
+        if macs:
+            print(f'  {module:<16} {macs / 1e9:8.2f} G')
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--models', nargs='+', default=['base', 'fpn'], choices=MODEL_BASES)
+    parser.add_argument('--repeats', type=int, default=3)
+    parser.add_argument('--threads', type=int, default=2)
+    parser.add_argument('--official', action='store_true',
+                        help='apply the official-code switches (as the reference numbers)')
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    init_default_scope('mmdet3d')
+    for name in args.models:
+        benchmark(name, args.repeats, args.official)
+
+
+if __name__ == '__main__':
+    main()

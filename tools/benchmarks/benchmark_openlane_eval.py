@@ -1,0 +1,212 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Benchmark ``tools/eval_openlane.py`` against the official kit's quoted cost.
+
+Writes an OpenLane-sized synthetic set (DATA_AND_EVALUATION.md 1.2: about 280 KB of GT JSON
+per frame, lanes of 500-1800 points in the Waymo camera frame running far beyond the visible
+range, 17-29 % of the points visible, ``uv`` sampled separately) plus official-format
+predictions, then runs the CLI end to end (a fresh process, JSON files on disk) with 1 and 2
+workers and reports wall time and the peak resident memory of the process tree.
+
+The official kit could not be run here; its figures are quoted from DATA_AND_EVALUATION.md
+3.1 (2-core machine, single process) and labelled as such.
+
+Example::
+
+    python tools/benchmarks/benchmark_openlane_eval.py --frames 200 1000 --workers 1 2
+"""
+import argparse
+import json
+import os
+import os.path as osp
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
+sys.path.insert(0, REPO_ROOT)
+
+from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import (  # noqa: E402
+    ground_to_openlane_lane, openlane_lane_to_ground)
+
+#: Official kit, QUOTED from DATA_AND_EVALUATION.md 3.1 (not measured by this script).
+KIT_QUOTED = {
+    200: dict(seconds=(2.6, 2.9), gt_mb=55),
+    1000: dict(seconds=(14.0, 17.0), gt_mb=279, peak_rss_mb=818)
+}
+CATEGORIES = (1, 2, 3, 5, 7, 8, 10, 20, 21)
+
+
+def make_extrinsic(rng: np.random.Generator) -> np.ndarray:
+    """A Waymo front-camera -> vehicle transform with a small random attitude."""
+    pitch, roll, yaw = rng.normal(0.0, 0.01, 3)
+    cy, sy, cp, sp, cr, sr = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch), \
+        np.cos(roll), np.sin(roll)
+    extrinsic = np.eye(4)
+    extrinsic[:3, :3] = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]]) @ \
+        np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]]) @ \
+        np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    extrinsic[:3, 3] = (1.54 + rng.normal(0, 0.01), -0.02, 2.11 + rng.normal(0, 0.01))
+    return extrinsic
+
+
+def make_frame(rng: np.random.Generator, file_path: str):
+    """One GT dict (OpenLane format) and its prediction dict (official format)."""
+    extrinsic = make_extrinsic(rng)
+    curvature, slope = rng.normal(0, 2e-4), rng.normal(0, 3e-3)
+    gt_lanes, pred_lanes = [], []
+    for idx in range(int(rng.integers(4, 7))):
+        count = int(rng.integers(500, 1800))
+        forward = 2.0 + np.cumsum(rng.uniform(0.15, 0.3, count))
+        offset = (idx - 2.5) * 3.6 + rng.normal(0, 0.2)
+        ground = np.stack([
+            offset + curvature * forward**2, forward,
+            -2.1 + slope * forward + rng.normal(0, 0.01, count)
+        ],
+                          axis=1)
+        visible = np.zeros(count)
+        visible[:int(count * rng.uniform(0.17, 0.29))] = 1.0
+        uv_count = int(count * rng.uniform(0.4, 0.6))
+        uv = np.stack([rng.uniform(0, 1920, uv_count), np.linspace(1280, 640, uv_count)])
+        category = int(rng.choice(CATEGORIES))
+        gt_lanes.append(
+            dict(category=category,
+                 visibility=visible.tolist(),
+                 uv=np.round(uv, 6).tolist(),
+                 xyz=np.round(ground_to_openlane_lane(ground, extrinsic), 6).tolist(),
+                 attribute=0,
+                 track_id=idx))
+        if rng.random() < 0.85:
+            seen = openlane_lane_to_ground(np.array(gt_lanes[-1]['xyz']), extrinsic)
+            seen = seen[visible > 0]
+            y = np.arange(3.0, seen[-1, 1], rng.uniform(1.5, 4.0))
+            noise = rng.normal(0, rng.uniform(0.05, 0.4), y.shape)
+            pred = np.stack([
+                np.interp(y, seen[:, 1], seen[:, 0]) + noise, y,
+                np.interp(y, seen[:, 1], seen[:, 2]) + rng.normal(0, 0.05, y.shape)
+            ],
+                            axis=1)
+            pred_category = category if rng.random() < 0.8 else int(rng.choice(CATEGORIES))
+            pred_lanes.append(dict(xyz=np.round(pred, 5).tolist(), category=pred_category))
+    if rng.random() < 0.3:
+        y = np.arange(3.0, 60.0, 2.0)
+        fake = np.stack([np.full_like(y, rng.uniform(-9, 9)), y, np.full_like(y, -2.0)], axis=1)
+        pred_lanes.append(dict(xyz=fake.tolist(), category=1))
+    gt = dict(file_path=file_path,
+              intrinsic=[[2059.0, 0.0, 935.1], [0.0, 2059.0, 635.0], [0.0, 0.0, 1.0]],
+              extrinsic=extrinsic.tolist(),
+              pose=np.eye(4).tolist(),
+              lane_lines=gt_lanes)
+    return gt, dict(file_path=file_path, lane_lines=pred_lanes)
+
+
+def write_set(root: str, num_frames: int, seed: int = 0) -> float:
+    """Write ``num_frames`` GT/prediction pairs and a list file; return the GT size in MB."""
+    rng = np.random.default_rng(seed)
+    lines, total = [], 0
+    for idx in range(num_frames):
+        segment = f'segment-{1000 + idx // 200}_with_camera_labels'
+        rel = f'validation/{segment}/{1500000000000000 + idx * 100000}'
+        gt, pred = make_frame(rng, rel + '.jpg')
+        for sub, content in (('gt', gt), ('pred', pred)):
+            path = osp.join(root, sub, rel + '.json')
+            os.makedirs(osp.dirname(path), exist_ok=True)
+            with open(path, 'w') as handle:
+                handle.write(json.dumps(content))
+            total += os.path.getsize(path) if sub == 'gt' else 0
+        lines.append(rel + '.jpg')
+    with open(osp.join(root, 'test_list.txt'), 'w') as handle:
+        handle.write('\n'.join(lines) + '\n')
+    return total / 1e6
+
+
+def _tree_rss_kb(pid: int) -> int:
+    """Resident memory of ``pid`` and all its descendants (Linux /proc)."""
+    total, stack = 0, [pid]
+    while stack:
+        current = stack.pop()
+        try:
+            with open(f'/proc/{current}/status') as handle:
+                total += next(int(line.split()[1]) for line in handle if line.startswith('VmRSS:'))
+            with open(f'/proc/{current}/task/{current}/children') as handle:
+                stack += [int(child) for child in handle.read().split()]
+        except (OSError, StopIteration):
+            continue
+    return total
+
+
+def run_cli(root: str, workers: int, decoder: str):
+    """Run the CLI once; return (wall seconds, peak tree RSS in MB, metrics)."""
+    out = osp.join(root, f'metrics_{workers}_{decoder}.json')
+    command = [
+        sys.executable,
+        osp.join(REPO_ROOT, 'tools', 'eval_openlane.py'), '--gt-dir',
+        osp.join(root, 'gt'), '--pred-dir',
+        osp.join(root, 'pred'), '--test-list',
+        osp.join(root, 'test_list.txt'), '--workers',
+        str(workers), '--json-decoder', decoder, '--no-progress', '--out', out
+    ]
+    start = time.perf_counter()
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL)
+    peak = 0
+    while process.poll() is None:
+        peak = max(peak, _tree_rss_kb(process.pid))
+        time.sleep(0.005)
+    seconds = time.perf_counter() - start
+    if process.returncode != 0:
+        raise RuntimeError(f'{" ".join(command)} failed with {process.returncode}')
+    with open(out) as handle:
+        return seconds, peak / 1024, json.load(handle)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--frames', type=int, nargs='+', default=[200, 1000])
+    parser.add_argument('--workers', type=int, nargs='+', default=[1, 2])
+    parser.add_argument('--decoders', nargs='+', default=['fast', 'stdlib'])
+    parser.add_argument('--repeats', type=int, default=3, help='runs per setting (best kept)')
+    parser.add_argument('--work-dir', help='where to write the sets (default: a temp dir)')
+    args = parser.parse_args()
+    work_dir = args.work_dir or tempfile.mkdtemp(prefix='openlane_bench_')
+    print(f'work dir: {work_dir}')
+    print('official kit figures are QUOTED from DATA_AND_EVALUATION.md 3.1, not measured here')
+    for num_frames in args.frames:
+        root = osp.join(work_dir, f'frames_{num_frames}')
+        if osp.isfile(osp.join(root, 'test_list.txt')):
+            size = sum(
+                osp.getsize(osp.join(d, f)) for d, _, fs in os.walk(osp.join(root, 'gt'))
+                for f in fs) / 1e6
+        else:
+            size = write_set(root, num_frames)
+        quoted = KIT_QUOTED.get(num_frames)
+        print(f'\n{num_frames} frames, {size:.0f} MB GT JSON ({size / num_frames * 1e3:.0f} KB '
+              'per frame)')
+        if quoted:
+            low, high = quoted['seconds']
+            memory = f', peak {quoted["peak_rss_mb"]} MB' if 'peak_rss_mb' in quoted else ''
+            print(f'  official kit (quoted): {low}-{high} s on {quoted["gt_mb"]} MB{memory}')
+        reference = None
+        for decoder in args.decoders:
+            for workers in args.workers:
+                runs = [run_cli(root, workers, decoder) for _ in range(args.repeats)]
+                seconds = min(run[0] for run in runs)
+                peak = max(run[1] for run in runs)
+                metrics = runs[0][2]
+                reference = reference or metrics
+                same = all(metrics[k] == reference[k]
+                           for k in ('recall_tp', 'precision_tp', 'match_count'))
+                line = (f'  ours decoder={decoder:<6} workers={workers}: {seconds:6.2f} s '
+                        f'(best of {args.repeats}), peak RSS {peak:5.0f} MB, '
+                        f'F1 {metrics["F1"]:.4f}, same counts: {same}')
+                if quoted:
+                    low, high = quoted['seconds']
+                    line += f', speed-up {low / seconds:.1f}-{high / seconds:.1f}x'
+                    if 'peak_rss_mb' in quoted:
+                        line += f', memory {peak / quoted["peak_rss_mb"]:.2f} of the kit'
+                print(line, flush=True)
+
+
+if __name__ == '__main__':
+    main()
