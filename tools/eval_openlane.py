@@ -35,10 +35,12 @@ def _register_bare_packages() -> None:
 
     Those register the models and import torch, mmengine and mmdet3d (about 4 s and 400 MB
     per process), none of which the NumPy evaluation core needs. Registering the parent
-    packages as bare modules keeps this CLI and its worker processes light.
+    packages as bare modules keeps this CLI and its worker processes light; ``functional``
+    too, so that only the OpenLane modules load (not the Apollo-Sim and height-map ones).
     """
     packages = ('projects', 'projects/HSDF_Lane', 'projects/HSDF_Lane/hsdf_lane',
                 'projects/HSDF_Lane/hsdf_lane/evaluation',
+                'projects/HSDF_Lane/hsdf_lane/evaluation/functional',
                 'projects/HSDF_Lane/hsdf_lane/structures')
     for package in packages:
         name = package.replace('/', '.')
@@ -50,8 +52,12 @@ def _register_bare_packages() -> None:
 
 _register_bare_packages()
 
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (  # noqa: E402
-    EVAL_MODES, JSON_DECODERS, OFFICIAL_MODE, OpenLaneInputError, evaluate_openlane_dirs)
+from projects.HSDF_Lane.hsdf_lane.evaluation.functional.openlane_dir_eval import (  # noqa: E402
+    evaluate_openlane_dirs)
+from projects.HSDF_Lane.hsdf_lane.evaluation.functional.openlane_gt_reader import (  # noqa: E402
+    JSON_DECODERS)
+from projects.HSDF_Lane.hsdf_lane.evaluation.functional.openlane_protocol import (  # noqa: E402
+    EVAL_MODES, OFFICIAL_MODE, OpenLaneInputError)
 
 TABLE_KEYS = ('F1', 'recall', 'precision', 'category_accuracy', 'x_error_close', 'x_error_far',
               'z_error_close', 'z_error_far')
@@ -70,12 +76,15 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help='official OpenLane kit (default) or the BEV-LaneDet/HeightLane/'
                         'HSDF-Lane variant of their papers')
     parser.add_argument('--workers', type=int, default=1, help='worker processes')
-    parser.add_argument('--chunk-size', type=int, default=32, help='frames per worker task')
+    parser.add_argument('--chunk-size',
+                        type=int,
+                        default=32,
+                        help='frames read and scored together (one task of a worker)')
     parser.add_argument('--json-decoder',
                         choices=JSON_DECODERS,
                         default='fast',
-                        help="GT decoder: 'fast' decodes only the visible points, 'stdlib' "
-                        'parses (and so validates) every value with json')
+                        help="GT decoder: 'fast' (msgspec on the visible points only) or "
+                        "'stdlib' (json; parses, and so validates, every value)")
     parser.add_argument('--per-frame', help='also write one JSON line per frame to this file')
     parser.add_argument('--no-progress', action='store_true', help='hide the progress bar')
     parser.add_argument('--out', required=True, help='output JSON file')

@@ -5,14 +5,18 @@ Writes an OpenLane-sized synthetic set (DATA_AND_EVALUATION.md 1.2: about 280 KB
 per frame, lanes of 500-1800 points in the Waymo camera frame running far beyond the visible
 range, 17-29 % of the points visible, ``uv`` sampled separately) plus official-format
 predictions, then runs the CLI end to end (a fresh process, JSON files on disk) with 1 and 2
-workers and reports wall time and the peak resident memory of the process tree.
+workers, ``--repeats`` times each, and reports the best and the median wall time, the
+speed-up over the official kit and the peak resident memory of the process tree (from one
+more run, sampled every 5 ms so that the sampling does not slow the timed runs). Every
+setting must give the same metrics.
 
 The official kit could not be run here; its figures are quoted from DATA_AND_EVALUATION.md
 3.1 (2-core machine, single process) and labelled as such.
 
 Example::
 
-    python tools/benchmarks/benchmark_openlane_eval.py --frames 200 1000 --workers 1 2
+    python tools/benchmarks/benchmark_openlane_eval.py --frames 200 1000 --workers 1 2 \\
+        --repeats 5
 """
 import argparse
 import json
@@ -137,10 +141,9 @@ def _tree_rss_kb(pid: int) -> int:
     return total
 
 
-def run_cli(root: str, workers: int, decoder: str):
-    """Run the CLI once; return (wall seconds, peak tree RSS in MB, metrics)."""
-    out = osp.join(root, f'metrics_{workers}_{decoder}.json')
-    command = [
+def cli_command(root: str, workers: int, decoder: str, out: str) -> list:
+    """The CLI call that evaluates the set under ``root``."""
+    return [
         sys.executable,
         osp.join(REPO_ROOT, 'tools', 'eval_openlane.py'), '--gt-dir',
         osp.join(root, 'gt'), '--pred-dir',
@@ -148,64 +151,86 @@ def run_cli(root: str, workers: int, decoder: str):
         osp.join(root, 'test_list.txt'), '--workers',
         str(workers), '--json-decoder', decoder, '--no-progress', '--out', out
     ]
+
+
+def time_cli(command: list) -> float:
+    """Wall time of one CLI run in seconds (a fresh process, nothing else measured)."""
     start = time.perf_counter()
+    subprocess.run(command, stdout=subprocess.DEVNULL, check=True)
+    return time.perf_counter() - start
+
+
+def peak_rss_mb(command: list) -> float:
+    """Peak resident memory of the CLI's process tree (sampled every 5 ms) in MB."""
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL)
     peak = 0
     while process.poll() is None:
         peak = max(peak, _tree_rss_kb(process.pid))
         time.sleep(0.005)
-    seconds = time.perf_counter() - start
     if process.returncode != 0:
         raise RuntimeError(f'{" ".join(command)} failed with {process.returncode}')
-    with open(out) as handle:
-        return seconds, peak / 1024, json.load(handle)
+    return peak / 1024
+
+
+def _gt_megabytes(root: str) -> float:
+    return sum(
+        osp.getsize(osp.join(d, f)) for d, _, files in os.walk(osp.join(root, 'gt'))
+        for f in files) / 1e6
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--frames', type=int, nargs='+', default=[200, 1000])
     parser.add_argument('--workers', type=int, nargs='+', default=[1, 2])
-    parser.add_argument('--decoders', nargs='+', default=['fast', 'stdlib'])
-    parser.add_argument('--repeats', type=int, default=3, help='runs per setting (best kept)')
+    parser.add_argument('--decoders', nargs='+', default=['fast'], help="'fast' and/or 'stdlib'")
+    parser.add_argument('--repeats', type=int, default=5, help='timed runs per setting')
     parser.add_argument('--work-dir', help='where to write the sets (default: a temp dir)')
     args = parser.parse_args()
     work_dir = args.work_dir or tempfile.mkdtemp(prefix='openlane_bench_')
     print(f'work dir: {work_dir}')
-    print('official kit figures are QUOTED from DATA_AND_EVALUATION.md 3.1, not measured here')
+    print('official kit figures are QUOTED from DATA_AND_EVALUATION.md 3.1 (2-core machine, '
+          'single process), not measured here; speed-up = quoted kit time / our time')
+    header = (f'{"frames":>6} {"GT MB":>6} {"decoder":>7} {"workers":>7} {"best s":>7} '
+              f'{"median s":>8} {"speed-up best":>13} {"speed-up median":>15} '
+              f'{"peak RSS MB":>11} {"RSS / kit":>9}')
+    rows = []
+    print(header)
     for num_frames in args.frames:
         root = osp.join(work_dir, f'frames_{num_frames}')
-        if osp.isfile(osp.join(root, 'test_list.txt')):
-            size = sum(
-                osp.getsize(osp.join(d, f)) for d, _, fs in os.walk(osp.join(root, 'gt'))
-                for f in fs) / 1e6
-        else:
-            size = write_set(root, num_frames)
-        quoted = KIT_QUOTED.get(num_frames)
-        print(f'\n{num_frames} frames, {size:.0f} MB GT JSON ({size / num_frames * 1e3:.0f} KB '
-              'per frame)')
-        if quoted:
-            low, high = quoted['seconds']
-            memory = f', peak {quoted["peak_rss_mb"]} MB' if 'peak_rss_mb' in quoted else ''
-            print(f'  official kit (quoted): {low}-{high} s on {quoted["gt_mb"]} MB{memory}')
+        if not osp.isfile(osp.join(root, 'test_list.txt')):
+            write_set(root, num_frames)
+        size = _gt_megabytes(root)
+        quoted = KIT_QUOTED.get(num_frames, {})
         reference = None
         for decoder in args.decoders:
             for workers in args.workers:
-                runs = [run_cli(root, workers, decoder) for _ in range(args.repeats)]
-                seconds = min(run[0] for run in runs)
-                peak = max(run[1] for run in runs)
-                metrics = runs[0][2]
+                out = osp.join(root, f'metrics_{workers}_{decoder}.json')
+                command = cli_command(root, workers, decoder, out)
+                times = sorted(time_cli(command) for _ in range(args.repeats))
+                best, median = times[0], times[len(times) // 2]
+                peak = peak_rss_mb(command)
+                with open(out) as handle:
+                    metrics = json.load(handle)
                 reference = reference or metrics
-                same = all(metrics[k] == reference[k]
-                           for k in ('recall_tp', 'precision_tp', 'match_count'))
-                line = (f'  ours decoder={decoder:<6} workers={workers}: {seconds:6.2f} s '
-                        f'(best of {args.repeats}), peak RSS {peak:5.0f} MB, '
-                        f'F1 {metrics["F1"]:.4f}, same counts: {same}')
-                if quoted:
-                    low, high = quoted['seconds']
-                    line += f', speed-up {low / seconds:.1f}-{high / seconds:.1f}x'
-                    if 'peak_rss_mb' in quoted:
-                        line += f', memory {peak / quoted["peak_rss_mb"]:.2f} of the kit'
-                print(line, flush=True)
+                if metrics != reference:
+                    raise RuntimeError(f'{num_frames} frames, decoder {decoder}, {workers} '
+                                       'workers: metrics differ from the first setting')
+                fast_kit, slow_kit = quoted.get('seconds', (float('nan'), ) * 2)
+                kit_rss = quoted.get('peak_rss_mb', float('nan'))
+                rows.append(f'{num_frames:>6} {size:>6.0f} {decoder:>7} {workers:>7} '
+                            f'{best:>7.3f} {median:>8.3f} '
+                            f'{fast_kit / best:>6.1f}-{slow_kit / best:<5.1f}x '
+                            f'{fast_kit / median:>7.1f}-{slow_kit / median:<5.1f}x '
+                            f'{peak:>11.0f} {peak / kit_rss:>9.2f}')
+                print(rows[-1], flush=True)
+        if quoted:
+            memory = f', peak {quoted["peak_rss_mb"]} MB' if 'peak_rss_mb' in quoted else ''
+            low, high = quoted['seconds']
+            print(
+                f'{"":>6} official kit (quoted): {low}-{high} s on {quoted["gt_mb"]} MB{memory}; '
+                f'F1 of this set {reference["F1"]:.4f}',
+                flush=True)
+    print(f'\n{header}\n' + '\n'.join(rows))
 
 
 if __name__ == '__main__':

@@ -5,7 +5,7 @@
 #       --num-train 800 --num-val 100 --seed 0
 _base_ = ['./openlane-1000.py']
 data_root = 'data/synthetic_openlane/'
-scenario_lists = dict(
+synthetic_scenario_lists = dict(  # no intersections on the synthetic roads
     up_down='lane3d_1000/test/1000_up_down.txt',
     curve='lane3d_1000/test/1000_curve.txt',
     extreme_weather='lane3d_1000/test/1000_extreme_weather.txt',
@@ -16,7 +16,7 @@ val_dataloader = dict(dataset=dict(data_root=data_root))
 test_dataloader = val_dataloader
 val_evaluator = [
     dict(type='OpenLaneMetric', mode='official', data_root=data_root,
-         scenario_lists=scenario_lists),
+         scenario_lists=synthetic_scenario_lists),
     dict(type='HeightMapMetric', bev_grid={{_base_.bev_grid}})
 ]
 test_evaluator = val_evaluator

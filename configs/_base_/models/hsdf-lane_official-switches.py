@@ -1,6 +1,7 @@
 # The official code's behaviour where it differs from the paper (OFFICIAL_IMPLEMENTATION.md 8),
-# needed to load the released checkpoints and reproduce their numbers. Inherit it last.
-model = dict(
+# needed to load the released checkpoints and reproduce their numbers. Experiment configs apply
+# it with `model = {{_base_.official_switches}}` (a variable, so it combines with any model base).
+official_switches = dict(
     view_transform=dict(
         sampler=dict(placement='fixed_spacing', projection_convention='official'),
         renderer=dict(learnable_tau=False),

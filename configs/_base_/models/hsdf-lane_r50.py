@@ -10,8 +10,6 @@ _base_ = ['./hsdf-view-transform.py']
 embed_dims = 1024
 model = dict(
     type='HSDFLane',
-    bev_grid=None,
-    input_size=None,
     data_preprocessor=dict(
         type='LaneDataPreprocessor', mean=[123.675, 116.28, 103.53], std=[58.395, 57.12, 57.375],
         bgr_to_rgb=True),

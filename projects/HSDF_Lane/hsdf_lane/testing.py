@@ -22,7 +22,7 @@ def get_model_cfg(model_base: str = 'hsdf-lane_r50.py', official: bool = False,
 
     Args:
         model_base (str): file under ``configs/_base_/models/``.
-        official (bool): also apply ``hsdf-lane_official-switches.py``.
+        official (bool): also apply ``official_switches`` of ``hsdf-lane_official-switches.py``.
         geometry (str): file under ``configs/_base_/`` with ``bev_grid`` and ``input_size``.
 
     Returns:
@@ -30,9 +30,9 @@ def get_model_cfg(model_base: str = 'hsdf-lane_r50.py', official: bool = False,
     """
     cfg = Config.fromfile(str(CONFIG_DIR / '_base_' / 'models' / model_base))
     if official:
-        cfg.merge_from_dict(
-            Config.fromfile(str(CONFIG_DIR / '_base_' / 'models' /
-                                'hsdf-lane_official-switches.py')).to_dict())
+        switches = Config.fromfile(
+            str(CONFIG_DIR / '_base_' / 'models' / 'hsdf-lane_official-switches.py'))
+        cfg.merge_from_dict(dict(model=switches.official_switches.to_dict()))
     geo = Config.fromfile(str(CONFIG_DIR / '_base_' / geometry))
     cfg.model.bev_grid = geo.bev_grid
     cfg.model.input_size = geo.input_size

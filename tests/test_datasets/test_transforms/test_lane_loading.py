@@ -75,3 +75,22 @@ def test_missing_and_nan_height_maps(tmp_path):
         LoadLaneHeightMap(bev_grid=BEV_GRID)(dict(height_map_path=path))
     with pytest.raises(KeyError, match='height_map_path'):
         LoadLaneHeightMap(bev_grid=BEV_GRID)(dict(height_map_path=None))
+
+
+def test_height_map_block_average_onto_a_coarser_grid(tmp_path):
+    file_grid = dict(forward_range=(3.0, 5.0), lateral_range=(-1.0, 1.0), resolution=0.5)
+    coarse_grid = dict(forward_range=(3.0, 5.0), lateral_range=(-1.0, 1.0), resolution=1.0)
+    height = np.arange(16, dtype=np.float64).reshape(4, 4)
+    mask = np.ones((4, 4))
+    mask[0, 0] = 0  # top-left block: 3 of 4 valid
+    mask[2:, 2:] = 0
+    mask[3, 3] = 1  # bottom-right block: 1 of 4 valid -> invalid
+    path = tmp_path / 'map.npy'
+    np.save(path, np.stack((height * mask, mask)))
+    loader = LoadLaneHeightMap(bev_grid=coarse_grid, file_bev_grid=file_grid)
+    out = loader.transform(dict(height_map_path=str(path)))['gt_height_map']
+    np.testing.assert_allclose(out['mask'][0], [[1, 1], [1, 0]])
+    # (1 + 4 + 5) / 3, (2 + 3 + 6 + 7) / 4, (8 + 9 + 12 + 13) / 4
+    np.testing.assert_allclose(out['height'][0], [[10 / 3, 4.5], [10.5, 0.0]], rtol=1e-6)
+    with pytest.raises(ValueError, match='integer multiple'):
+        LoadLaneHeightMap(bev_grid=dict(coarse_grid, resolution=0.4), file_bev_grid=file_grid)

@@ -7,8 +7,9 @@ is visible at the 98 samples y = 3..100 (samples 101 and 102 lie beyond its last
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (OpenLaneAccumulator,
+from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (LaneGroups, OpenLaneAccumulator,
                                                                 OpenLaneInputError, evaluate_frame,
+                                                                evaluate_frame_batch,
                                                                 min_cost_lane_assignment)
 
 
@@ -173,3 +174,44 @@ def test_bad_gt_and_mode_raise():
         evaluate_frame([GT], [np.ones(len(GT))], [1, 2], [], [])
     with pytest.raises(ValueError, match='mode'):
         score([], mode='kit')
+
+
+def groups(lanes, categories):
+    lanes = [np.asarray(lane, dtype=float) for lane in lanes]
+    points = np.concatenate(lanes) if lanes else np.zeros((0, 3))
+    return LaneGroups('', points, np.array([len(lane) for lane in lanes], dtype=np.int64),
+                      np.ones(len(points)), np.array(categories, dtype=np.int64))
+
+
+BATCH = [
+    ([GT], [1], [lane(2.4, 3, 100)], [1]),
+    ([GT], [21], [lane(1.0, 3, 51), lane(-3.0, 3, 100)], [20, 2]),
+    ([], [], [lane(1.0, 3, 100)], [1]),
+    ([lane(-3.0, 3, 100), GT], [1, 2], [lane(1.2, 3, 100)], [2]),
+    ([GT, lane(4.0, 10, 60)], [1, 1], [], []),
+    ([GT, lane(1.5, 3, 100)], [1, 1], [lane(1.2, 3, 100), lane(1.3, 3, 100)], [1, 1]),
+]
+
+
+def test_a_batch_equals_its_frames_scored_one_by_one():
+    batch = evaluate_frame_batch([(groups(g, gc), groups(p, pc)) for g, gc, p, pc in BATCH])
+    assert batch.counts.shape == (len(BATCH), 6)
+    for result, (gt, gt_cats, pred, pred_cats) in zip(batch.frame_results(), BATCH):
+        single = score(pred, gt_lanes=gt, gt_cats=gt_cats, pred_cats=pred_cats) if gt else \
+            score(pred, gt_lanes=[], pred_cats=pred_cats)
+        assert counts(result) == counts(single)
+        for key in ('x_error_close', 'x_error_far', 'z_error_close', 'z_error_far'):
+            np.testing.assert_array_equal(getattr(result, key), getattr(single, key))
+    # Frame 1: half-length match (precision TP only) whose category 20 hits GT 21.
+    assert batch.counts[1].tolist() == [0, 1, 1, 1, 2, 1]
+
+
+def test_a_batch_names_its_first_bad_frame():
+    duplicate_end = np.array([[1.0, 50.0, 0.0], [1.0, 60.0, 0.0], [1.0, 60.0, 0.0]])
+    frames = [(groups([GT], [1]), groups([lane(1.0, 3, 100)], [1])),
+              (groups([GT], [1]), groups([lane(1.0, 3, 100), duplicate_end], [1, 1])),
+              (groups([GT], [1]), groups([np.array([[1.0, 3.0, np.nan], [1.0, 9.0, 0.0]])], [1]))]
+    with pytest.raises(OpenLaneInputError, match=r'^b.json: a predicted lane \(number 1 after'):
+        evaluate_frame_batch(frames, frame_names=['a.json', 'b.json', 'c.json'])
+    with pytest.raises(OpenLaneInputError, match=r'^c.json: predicted lane 0 has NaN/inf'):
+        evaluate_frame_batch(frames[::2], frame_names=['a.json', 'c.json'])

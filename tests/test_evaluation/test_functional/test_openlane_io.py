@@ -106,6 +106,19 @@ def test_missing_extra_and_mismatched_predictions_are_named(dataset):
         evaluate_openlane_dirs(gt_dir, pred_dir, str(dataset / 'list.txt'), progress=False)
 
 
+@pytest.mark.parametrize('workers', [1, 2])
+def test_errors_name_the_first_bad_frame_of_a_chunk(dataset, workers):
+    duplicate_end = np.array([[1.0, 50.0, -2.0], [1.0, 60.0, -2.0], [1.0, 60.0, -2.0]])
+    write_pred_frame(str(dataset / 'pred'), FRAMES[0], [duplicate_end], [1])
+    (dataset / 'pred' / 'validation/segment-1/200.json').write_text('{"lane_lines": [')
+    with pytest.raises(OpenLaneInputError, match=r'segment-1/100.json: a predicted lane'):
+        evaluate_openlane_dirs(str(dataset / 'gt'),
+                               str(dataset / 'pred'),
+                               workers=workers,
+                               chunk_size=2,
+                               progress=False)
+
+
 def test_list_files_are_validated(tmp_path):
     listed = tmp_path / 'a.txt'
     listed.write_text('validation/s/1.jpg\n\nvalidation/s/2.jpg\n')
@@ -129,17 +142,24 @@ def test_list_files_are_validated(tmp_path):
     (dict(lane_lines=[dict(xyz=[[1, 2, 3]])]), r'lane_lines\[0\]: missing field "category"'),
     (dict(lane_lines=[dict(xyz=[['a', 2, 3]], category=1)]), 'not a number array'),
 ])
-def test_bad_predictions_are_rejected(content, message):
+def test_bad_predictions_are_rejected(content, message, tmp_path):
     with pytest.raises(OpenLaneInputError, match=message):
         parse_pred_frame(content, 'p.json')
+    path = tmp_path / 'p.json'
+    path.write_text(json.dumps(content))  # the msgspec reader falls back to the same checks
+    with pytest.raises(OpenLaneInputError, match=message):
+        load_pred_frame(str(path))
 
 
 def test_written_predictions_are_sorted_and_read_back(tmp_path):
     lane = np.array([[0.5, 30.0, 0.1], [0.4, 10.0, 0.0], [0.45, 20.0, 0.05]])
-    path = write_pred_frame(str(tmp_path), 'validation/s/5.jpg', [lane], [20])
+    path = write_pred_frame(str(tmp_path), 'validation/s/5.jpg', [lane, lane[:2] + 1e-17], [20, 3])
     frame = load_pred_frame(path)
-    assert frame.file_path == 'validation/s/5.jpg' and frame.categories == [20]
+    assert frame.file_path == 'validation/s/5.jpg' and frame.categories == [20, 3]
     np.testing.assert_array_equal(frame.lanes[0], lane[[1, 2, 0]])
+    reference = parse_pred_frame(json.loads(Path(path).read_text()), path)
+    for ours, theirs in zip(frame.lanes, reference.lanes):
+        assert ours.flags.writeable and np.array_equal(ours.view(np.uint64), theirs.view(np.uint64))
     (tmp_path / 'bad.json').write_text('{"lane_lines": [')
     with pytest.raises(OpenLaneInputError, match='bad.json: malformed JSON'):
         load_pred_frame(str(tmp_path / 'bad.json'))

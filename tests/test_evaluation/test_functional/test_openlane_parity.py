@@ -18,9 +18,11 @@ import numpy as np
 import pytest
 
 from projects.HSDF_Lane.hsdf_lane.evaluation import OpenLaneMetric
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (evaluate_frame_files, json_path,
+from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (evaluate_frame_batch,
+                                                                evaluate_frame_files, json_path,
                                                                 load_gt_frame, load_pred_frame,
-                                                                read_frame_list)
+                                                                read_frame_list, read_gt_groups,
+                                                                read_pred_groups)
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 FIXTURE_DIR = Path(os.environ.get('HSDF_SHARED_DIR', REPO_ROOT.parent / 'shared')) / \
@@ -65,6 +67,17 @@ def assert_list_parity(ours: dict, reference: dict, label: str) -> None:
         assert abs(ours[key] - reference[key]) <= 1e-9, f'{label}: {key}'
 
 
+def assert_frame_parity(result, frame: dict, label: str) -> None:
+    for ours, theirs in FRAME_COUNT_KEYS.items():
+        assert getattr(result, ours) == frame[theirs], f'{label}: {ours}'
+    for key in FRAME_ERROR_KEYS:
+        np.testing.assert_allclose(getattr(result, key),
+                                   frame[key],
+                                   rtol=0,
+                                   atol=1e-9,
+                                   err_msg=f'{label}: {key}')
+
+
 @pytest.mark.parametrize('decoder', ['fast', 'stdlib'])
 def test_every_frame_matches_the_kit(fixture_root, official, decoder):
     _, frames = official
@@ -75,14 +88,19 @@ def test_every_frame_matches_the_kit(fixture_root, official, decoder):
         result = evaluate_frame_files(json_path(fixture_root / 'gt', rel),
                                       json_path(fixture_root / 'pred', rel),
                                       decoder=decoder)
-        for ours, theirs in FRAME_COUNT_KEYS.items():
-            assert getattr(result, ours) == frame[theirs], f'{rel}: {ours}'
-        for key in FRAME_ERROR_KEYS:
-            np.testing.assert_allclose(getattr(result, key),
-                                       frame[key],
-                                       rtol=0,
-                                       atol=1e-9,
-                                       err_msg=f'{rel}: {key}')
+        assert_frame_parity(result, frame, rel)
+
+
+@pytest.mark.parametrize('batch_size', [300, 37])
+def test_batches_of_frames_match_the_kit(fixture_root, official, batch_size):
+    _, frames = official
+    inputs = [(read_gt_groups(json_path(fixture_root / 'gt', frame['file_path'])),
+               read_pred_groups(json_path(fixture_root / 'pred', frame['file_path'])))
+              for frame in frames]
+    for start in range(0, len(frames), batch_size):
+        batch = evaluate_frame_batch(inputs[start:start + batch_size])
+        for result, frame in zip(batch.frame_results(), frames[start:start + batch_size]):
+            assert_frame_parity(result, frame, frame['file_path'])
 
 
 @pytest.mark.parametrize('list_name,workers', [('test_list', 1), ('test_list', 2), ('curve', 1),

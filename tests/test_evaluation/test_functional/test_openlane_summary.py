@@ -2,7 +2,8 @@
 """Global aggregation: sums over frames, kit denominators, per-pair error means."""
 import numpy as np
 
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (OpenLaneAccumulator,
+from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (ERROR_KEYS, FrameBatchResult,
+                                                                OpenLaneAccumulator,
                                                                 OpenLaneFrameResult)
 
 
@@ -52,3 +53,23 @@ def test_bevlanedet_rule_adds_epsilon_and_reports_no_category():
     assert metrics['recall'] == recall and metrics['precision'] == precision
     assert metrics['F1'] == 2 * recall * precision / (recall + precision + 1e-6)
     assert metrics['category_accuracy'] is None
+
+
+def test_a_batch_result_adds_and_splits_like_its_frames():
+    frames = [
+        frame(1, 1, 1, 2, 2, [0.25]),
+        frame(0, 1, 0, 3, 1, [0.125, -1.0]),
+        frame(2, 2, 2, 2, 2, [])
+    ]
+    batch = FrameBatchResult(
+        np.array([[1, 1, 1, 2, 2, 1], [0, 1, 0, 3, 1, 2], [2, 2, 2, 2, 2, 0]]),
+        *[np.concatenate([getattr(item, key) for item in frames]) for key in ERROR_KEYS])
+    one_by_one, batched = OpenLaneAccumulator(), OpenLaneAccumulator()
+    for item in frames:
+        one_by_one.add(item)
+    batched.add_batch(batch)
+    assert batched.summary() == one_by_one.summary()
+    for split, item in zip(batch.frame_results(), frames):
+        assert split.match_count == item.match_count and split.gt_count == item.gt_count
+        for key in ERROR_KEYS:
+            np.testing.assert_array_equal(getattr(split, key), getattr(item, key))

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from projects.HSDF_Lane.hsdf_lane.models.view_transforms import HSDFField
-from projects.HSDF_Lane.hsdf_lane.models.view_transforms.hsdf_field import fourier_encode
+from projects.HSDF_Lane.hsdf_lane.models.utils import fourier_encode
 
 PAPER_GRID = dict(forward_range=(3.0, 103.0), lateral_range=(-12.0, 12.0), resolution=0.5)
 

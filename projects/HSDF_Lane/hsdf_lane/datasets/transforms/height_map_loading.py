@@ -22,17 +22,40 @@ class LoadLaneHeightMap(BaseTransform):
     is not an ``.npy`` array, a shape other than (2, H, W) of ``bev_grid`` or a non-finite height
     in a valid cell raise an error naming the file (and the shape).
 
+    Files on a finer grid than the model's (``file_bev_grid``, e.g. the released 0.5 m maps
+    for a 1.0 m model) are block-averaged: each model cell takes the mean height of the valid
+    file cells inside it and is valid when at least half of them are. Both grids must cover the
+    same window, the model resolution being an integer multiple of the file resolution.
+
     Required keys: ``height_map_path``. Added keys: ``gt_height_map`` dict with ``height``
-    (1, H, W) float32 and ``mask`` (1, H, W) float32.
+    (1, H, W) float32 and ``mask`` (1, H, W) float32 on ``bev_grid``.
 
     Args:
-        bev_grid (dict): BEV grid config; the file must have shape (2, H, W) of this grid.
+        bev_grid (dict): BEV grid config of the model and the targets.
+        file_bev_grid (dict, optional): grid of the files; defaults to ``bev_grid``.
         backend_args (dict, optional): mmengine fileio backend arguments.
     """
 
-    def __init__(self, bev_grid: dict, backend_args: Optional[dict] = None) -> None:
+    def __init__(self, bev_grid: dict, file_bev_grid: Optional[dict] = None,
+                 backend_args: Optional[dict] = None) -> None:
         self.bev_grid = BEVGrid.from_cfg(bev_grid)
+        self.file_bev_grid = (self.bev_grid if file_bev_grid is None else
+                              BEVGrid.from_cfg(file_bev_grid))
+        self.block = self._block_size(self.file_bev_grid, self.bev_grid)
         self.backend_args = None if backend_args is None else dict(backend_args)
+
+    @staticmethod
+    def _block_size(file_grid: BEVGrid, grid: BEVGrid) -> int:
+        """Cells of the file grid per model cell along each axis (1 when they are equal)."""
+        ratio = grid.resolution / file_grid.resolution
+        block = int(round(ratio))
+        if (abs(ratio - block) > 1e-6 or block < 1
+                or file_grid.forward_range != grid.forward_range
+                or file_grid.lateral_range != grid.lateral_range):
+            raise ValueError(f'LoadLaneHeightMap: bev_grid {grid.to_cfg()} must cover the '
+                             f'window of file_bev_grid {file_grid.to_cfg()} with a resolution '
+                             'that is an integer multiple of it')
+        return block
 
     def load(self, path: str) -> dict:
         """Read and check one height-map file.
@@ -52,7 +75,7 @@ class LoadLaneHeightMap(BaseTransform):
             array = np.load(io.BytesIO(content), allow_pickle=False)
         except (ValueError, OSError, EOFError) as err:
             raise ValueError(f'{path}: height map file is not a valid .npy array ({err})') from None
-        expected = (2, *self.bev_grid.shape)
+        expected = (2, *self.file_bev_grid.shape)
         if array.shape != expected:
             raise ValueError(f'{path}: height map has shape {array.shape}, expected {expected}')
         mask = (np.nan_to_num(array[1], nan=0.0) > 0.5).astype(np.float32)
@@ -60,7 +83,20 @@ class LoadLaneHeightMap(BaseTransform):
         if not np.isfinite(height[mask > 0]).all():
             raise ValueError(f'{path}: height map has NaN or inf heights in valid cells')
         height[mask == 0] = 0.0
+        if self.block > 1:
+            height, mask = self._block_average(height, mask)
         return dict(height=height[None], mask=mask[None])
+
+    def _block_average(self, height: np.ndarray, mask: np.ndarray):
+        """(H_f, W_f) file maps -> (H, W) model maps by masked block means."""
+        rows, cols = self.bev_grid.shape
+        shape = (rows, self.block, cols, self.block)
+        valid = mask.reshape(shape).sum((1, 3))
+        total = height.reshape(shape).sum((1, 3))
+        coarse = np.where(valid > 0, total / np.maximum(valid, 1), 0.0).astype(np.float32)
+        coarse_mask = (valid >= 0.5 * self.block * self.block).astype(np.float32)
+        coarse[coarse_mask == 0] = 0.0
+        return coarse, coarse_mask
 
     def transform(self, results: dict) -> Optional[dict]:
         """Add ``gt_height_map``."""
@@ -73,4 +109,5 @@ class LoadLaneHeightMap(BaseTransform):
 
     def __repr__(self) -> str:
         return (f'{type(self).__name__}(bev_grid={self.bev_grid.to_cfg()}, '
+                f'file_bev_grid={self.file_bev_grid.to_cfg()}, '
                 f'backend_args={self.backend_args})')

@@ -9,12 +9,12 @@ from .lane_resampling import resample_lanes_in_y
 from .openlane_dir_eval import (DirEvalPlan, evaluate_frame_files, evaluate_openlane_dirs,
                                 plan_dir_eval)
 from .openlane_eval import (BEVLANEDET_MODE, EVAL_MODES, OFFICIAL_MODE, OPENLANE_PROTOCOL,
-                            OpenLaneFrameResult, OpenLaneInputError, OpenLaneProtocol,
-                            check_eval_mode, evaluate_frame)
+                            FrameBatchResult, LaneGroups, OpenLaneFrameResult, OpenLaneInputError,
+                            OpenLaneProtocol, check_eval_mode, evaluate_frame, evaluate_frame_batch)
 from .openlane_gt_reader import JSON_DECODERS, OpenLaneGTRecord, read_openlane_gt
 from .openlane_io import (OpenLaneFrame, frame_key, json_path, list_json_files, load_gt_frame,
                           load_pred_frame, parse_pred_frame, pred_frame_to_json, read_frame_list,
-                          write_pred_frame)
+                          read_gt_groups, read_pred_groups, write_pred_frame)
 from .openlane_summary import COUNT_KEYS, ERROR_KEYS, OpenLaneAccumulator
 
 __all__ = [
@@ -23,9 +23,11 @@ __all__ = [
     'HEIGHT_ACCURACY_THRESHOLDS', 'height_map_error_sums', 'summarize_height_map_sums',
     'min_cost_lane_assignment', 'resample_lanes_in_y', 'DirEvalPlan', 'evaluate_frame_files',
     'evaluate_openlane_dirs', 'plan_dir_eval', 'BEVLANEDET_MODE', 'EVAL_MODES', 'OFFICIAL_MODE',
-    'OPENLANE_PROTOCOL', 'OpenLaneFrameResult', 'OpenLaneInputError', 'OpenLaneProtocol',
-    'check_eval_mode', 'evaluate_frame', 'JSON_DECODERS', 'OpenLaneGTRecord', 'read_openlane_gt',
+    'OPENLANE_PROTOCOL', 'FrameBatchResult', 'LaneGroups', 'OpenLaneFrameResult',
+    'OpenLaneInputError', 'OpenLaneProtocol', 'check_eval_mode', 'evaluate_frame',
+    'evaluate_frame_batch', 'JSON_DECODERS', 'OpenLaneGTRecord', 'read_openlane_gt',
     'OpenLaneFrame', 'frame_key', 'json_path', 'list_json_files', 'load_gt_frame',
     'load_pred_frame', 'parse_pred_frame', 'pred_frame_to_json', 'read_frame_list',
-    'write_pred_frame', 'COUNT_KEYS', 'ERROR_KEYS', 'OpenLaneAccumulator'
+    'read_gt_groups', 'read_pred_groups', 'write_pred_frame', 'COUNT_KEYS', 'ERROR_KEYS',
+    'OpenLaneAccumulator'
 ]

@@ -23,8 +23,8 @@ import numpy as np
 
 from .lane_matching import min_cost_lane_assignment
 from .lane_resampling import resample_lanes_in_y
-from .openlane_eval import (OPENLANE_PROTOCOL, OpenLaneFrameResult, OpenLaneInputError,
-                            OpenLaneProtocol)
+from .openlane_protocol import (OPENLANE_PROTOCOL, OpenLaneFrameResult, OpenLaneInputError,
+                                OpenLaneProtocol)
 from .openlane_summary import ERROR_KEYS, OpenLaneAccumulator
 
 APOLLO_PROB_THRESHOLDS = np.linspace(0.05, 0.95, 19)

@@ -14,6 +14,7 @@ exactly where the sample hits a knot, which differs from step 3 in the last bit.
 performs the three steps for all lanes of a frame at once, so its output equals ``interp1d``
 bit for bit (a unit test checks it against SciPy).
 """
+from contextlib import nullcontext
 from typing import Sequence, Tuple
 
 import numpy as np
@@ -40,6 +41,24 @@ def resample_lanes_in_y(
     return resample_grouped_lanes(np.concatenate(lanes, axis=0), counts, y_samples)
 
 
+def _samples_at_or_below(y: np.ndarray, y_samples: np.ndarray) -> np.ndarray:
+    """``searchsorted(y_samples, y, side='right')`` for finite ``y``: the number of samples
+    at or below each value.
+
+    For samples at consecutive integers (the kits' 3, 4, ..., 102) it is
+    ``clip(floor(y - y_0) + 1, 0, S)``, exactly: ``y - y_0`` is exact for y >= y_0 / 2
+    (Sterbenz), and below that it is negative however it rounds.
+    """
+    start = float(y_samples[0])
+    if start.is_integer() and start > 0 and np.array_equal(
+            y_samples, start + np.arange(y_samples.shape[0], dtype=np.float64)):
+        below = np.floor(y - start)
+        below += 1
+        np.clip(below, 0, y_samples.shape[0], out=below)
+        return below.astype(np.int64)
+    return np.searchsorted(y_samples, y, side='right')
+
+
 def resample_grouped_lanes(
         points: np.ndarray, counts: np.ndarray,
         y_samples: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -47,6 +66,24 @@ def resample_grouped_lanes(
 
     Args:
         points (np.ndarray): (N, 3) points of all lanes, lane after lane.
+        counts (np.ndarray): (L,) int64 points per lane (each >= 2), summing to N.
+        y_samples (np.ndarray): (S,) increasing sample positions.
+
+    Returns:
+        tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: as :func:`resample_lanes_in_y`.
+    """
+    return resample_lane_columns(points[:, 0], points[:, 1], points[:, 2], counts, y_samples)
+
+
+def resample_lane_columns(
+        x: np.ndarray, y: np.ndarray, z: np.ndarray, counts: np.ndarray,
+        y_samples: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`resample_grouped_lanes` for the coordinates given as three (N,) arrays.
+
+    Args:
+        x (np.ndarray): (N,) x of the points of all lanes, lane after lane.
+        y (np.ndarray): (N,) their y.
+        z (np.ndarray): (N,) their z.
         counts (np.ndarray): (L,) int64 points per lane (each >= 2), summing to N.
         y_samples (np.ndarray): (S,) increasing sample positions.
 
@@ -61,25 +98,29 @@ def resample_grouped_lanes(
     if counts.min() < 2:
         raise ValueError('resampling needs at least 2 points per lane, got '
                          f'{int(counts.min())}')
-    starts = np.zeros(num_lanes, dtype=np.int64)
-    np.cumsum(counts[:-1], out=starts[1:])
-    rising = np.diff(points[:, 1]) >= 0
+    starts = np.cumsum(counts) - counts
+    lane_ids = np.repeat(np.arange(num_lanes), counts)
+    rising = y[1:] >= y[:-1]
     rising[starts[1:] - 1] = True  # lane boundaries
     if not rising.all():  # the stable sort is the identity when every lane already rises
-        lane_ids = np.repeat(np.arange(num_lanes), counts)
-        points = points[np.lexsort((points[:, 1], lane_ids))]
-    sorted_y = np.ascontiguousarray(points[:, 1])
-    values = points[:, [0, 2]]
-    index = np.empty((num_lanes, num_samples), dtype=np.int64)
-    for lane_idx, (start, stop) in enumerate(zip(starts.tolist(), (starts + counts).tolist())):
-        index[lane_idx] = np.searchsorted(sorted_y[start:stop], y_samples)
+        order = np.lexsort((y, lane_ids))
+        x, y, z = x[order], y[order], z[order]
+    # searchsorted(lane_y, y_samples) of every lane at once: a point lies below sample s
+    # (y < y_s) exactly when the first sample above it, ``searchsorted(y_samples, y,
+    # 'right')``, is <= s; so per lane, count the points by that sample and accumulate.
+    first_sample_above = _samples_at_or_below(y, y_samples)
+    points_by_sample = np.bincount(lane_ids * (num_samples + 1) + first_sample_above,
+                                   minlength=num_lanes * (num_samples + 1))
+    index = np.cumsum(points_by_sample.reshape(num_lanes, -1)[:, :num_samples], axis=1)
     np.clip(index, 1, (counts - 1)[:, None], out=index)
     index += starts[:, None]
     low = index - 1
-    y_low = sorted_y[low]
-    with np.errstate(divide='ignore', invalid='ignore'):
-        slope = (values[index] - values[low]) / (sorted_y[index] - y_low)[..., None]
-        resampled = slope * (y_samples[None, :] - y_low)[..., None] + values[low]
-    y_min = sorted_y[starts]
-    y_max = sorted_y[starts + counts - 1]
-    return resampled[..., 0], resampled[..., 1], y_min, y_max
+    y_low = y[low]
+    y_step = y[index] - y_low
+    offset = y_samples - y_low
+    x_low, z_low = x[low], z[low]
+    # Two points with the same y at a lane end give inf/NaN samples, as they do in SciPy.
+    with np.errstate(divide='ignore', invalid='ignore') if (y_step == 0).any() else nullcontext():
+        x_out = (x[index] - x_low) / y_step * offset + x_low
+        z_out = (z[index] - z_low) / y_step * offset + z_low
+    return x_out, z_out, y[starts], y[starts + counts - 1]

@@ -1,21 +1,24 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """Evaluate a directory of OpenLane predictions against a GT directory, streaming.
 
-Frames are read, scored and dropped one at a time, optionally by a pool of worker processes
-fed in ordered chunks, so memory stays bounded whatever the number of frames: only the
-global sums and one error value per matched pair are kept. Results are accumulated in list
-order, so any worker count gives exactly the numbers of a single process.
+Frames are read and scored a chunk at a time (one NumPy batch, see
+:func:`.evaluate_frame_batch`), optionally by a pool of worker processes fed in ordered
+chunks, and dropped, so memory stays bounded whatever the number of frames: only the global
+sums and one error value per matched pair are kept. Results are accumulated in list order,
+so any worker count and chunk size give exactly the numbers of a single frame-by-frame pass.
 """
-import multiprocessing
 import os.path as osp
 import sys
-from typing import Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
-from .openlane_eval import (OFFICIAL_MODE, OpenLaneFrameResult, OpenLaneInputError, check_eval_mode,
-                            evaluate_frame)
+from .openlane_eval import (OFFICIAL_MODE, FrameBatchResult, LaneGroups, OpenLaneFrameResult,
+                            OpenLaneInputError, check_eval_mode, evaluate_frame_batch)
 from .openlane_io import (check_frame_join, frame_key, iter_chunks, json_path, list_json_files,
-                          load_gt_frame, load_pred_frame, read_frame_list)
+                          read_frame_list, read_gt_groups, read_pred_groups)
 from .openlane_summary import OpenLaneAccumulator
+
+if TYPE_CHECKING:
+    from multiprocessing.pool import Pool
 
 _MAX_LISTED = 10
 
@@ -73,6 +76,15 @@ def plan_dir_eval(gt_dir: str, pred_dir: str, test_list: Optional[str] = None) -
     return DirEvalPlan(frames, extra)
 
 
+def _read_frame(gt_path: str, pred_path: str, decoder: str) -> Tuple[LaneGroups, LaneGroups]:
+    gt = read_gt_groups(gt_path, decoder)
+    pred = read_pred_groups(pred_path)
+    mismatch = check_frame_join(gt, pred, pred_path)
+    if mismatch:
+        raise OpenLaneInputError(mismatch)
+    return gt, pred
+
+
 def evaluate_frame_files(gt_path: str,
                          pred_path: str,
                          mode: str = OFFICIAL_MODE,
@@ -88,26 +100,41 @@ def evaluate_frame_files(gt_path: str,
     Returns:
         OpenLaneFrameResult: the frame's counts and per-match errors.
     """
-    gt = load_gt_frame(gt_path, decoder)
-    pred = load_pred_frame(pred_path)
-    mismatch = check_frame_join(gt, pred, pred_path)
-    if mismatch:
-        raise OpenLaneInputError(mismatch)
-    return evaluate_frame(gt.lanes,
-                          gt.visibility,
-                          gt.categories,
-                          pred.lanes,
-                          pred.categories,
-                          mode=mode,
-                          frame_name=pred_path)
+    batch = evaluate_frame_batch([_read_frame(gt_path, pred_path, decoder)],
+                                 mode,
+                                 frame_names=[pred_path])
+    return batch.frame_results()[0]
 
 
-def _evaluate_chunk(job: Tuple[str, str, Sequence[str], str, str]) -> List[OpenLaneFrameResult]:
-    gt_dir, pred_dir, frames, mode, decoder = job
-    return [
-        evaluate_frame_files(json_path(gt_dir, f), json_path(pred_dir, f), mode, decoder)
-        for f in frames
-    ]
+class _ChunkJob(NamedTuple):
+    gt_dir: str
+    pred_dir: str
+    frames: Sequence[str]
+    mode: str
+    decoder: str
+
+
+def _evaluate_chunk(job: _ChunkJob) -> FrameBatchResult:
+    """Read the frames of a chunk and score them as one batch (errors name the first bad
+    frame, as a frame-by-frame pass would)."""
+    pred_paths = [json_path(job.pred_dir, frame) for frame in job.frames]
+    frames = []
+    try:
+        for frame, pred_path in zip(job.frames, pred_paths):
+            frames.append(_read_frame(json_path(job.gt_dir, frame), pred_path, job.decoder))
+    except OpenLaneInputError:
+        evaluate_frame_batch(frames, job.mode, frame_names=pred_paths)  # earlier errors first
+        raise
+    return evaluate_frame_batch(frames, job.mode, frame_names=pred_paths)
+
+
+def _start_pool(workers: int) -> 'Pool':
+    """A pool of ``workers`` processes, forked where the platform allows (fast, and the
+    workers inherit the imported modules). ``multiprocessing`` is imported only here (~5 ms)."""
+    import multiprocessing
+
+    method = 'fork' if 'fork' in multiprocessing.get_all_start_methods() else 'spawn'
+    return multiprocessing.get_context(method).Pool(workers)
 
 
 def evaluate_openlane_dirs(
@@ -123,6 +150,10 @@ def evaluate_openlane_dirs(
                                 None]] = None) -> Tuple[Dict, DirEvalPlan]:
     """Evaluate predictions in ``pred_dir`` against ``gt_dir`` (the official kit's
     ``bench_one_submit``), streaming frames through ``workers`` processes.
+
+    With several workers the pool is forked first, so that the workers start while this
+    process plans the evaluation; they read, decode and score whole chunks and send back the
+    chunk's compact :class:`FrameBatchResult`, which this process adds in list order.
 
     Args:
         gt_dir (str): GT root.
@@ -142,24 +173,21 @@ def evaluate_openlane_dirs(
     check_eval_mode(mode)
     if workers < 1 or chunk_size < 1:
         raise ValueError(f'workers and chunk_size must be >= 1, got {workers}, {chunk_size}')
-    plan = plan_dir_eval(gt_dir, pred_dir, test_list)
-    chunks = list(iter_chunks(plan.frames, chunk_size))
-    jobs = ((gt_dir, pred_dir, chunk, mode, decoder) for chunk in chunks)
-    accumulator = OpenLaneAccumulator()
+    pool = _start_pool(workers) if workers > 1 else None
     bar = None
-    if progress and plan.frames:
-        from mmengine.utils import ProgressBar  # imported only when shown (~0.1 s)
-        bar = ProgressBar(len(plan.frames), file=sys.stderr)
-    pool = None
-    if workers > 1 and len(chunks) > 1:
-        method = 'fork' if 'fork' in multiprocessing.get_all_start_methods() else 'spawn'
-        pool = multiprocessing.get_context(method).Pool(min(workers, len(chunks)))
     try:
-        results = pool.imap(_evaluate_chunk, jobs) if pool else map(_evaluate_chunk, jobs)
-        for chunk, chunk_results in zip(chunks, results):
-            for frame, result in zip(chunk, chunk_results):
-                accumulator.add(result)
-                if on_frame is not None:
+        plan = plan_dir_eval(gt_dir, pred_dir, test_list)
+        chunks = list(iter_chunks(plan.frames, chunk_size))
+        jobs = [_ChunkJob(gt_dir, pred_dir, chunk, mode, decoder) for chunk in chunks]
+        if progress and plan.frames:
+            from mmengine.utils import ProgressBar  # imported only when shown (~0.1 s)
+            bar = ProgressBar(len(plan.frames), file=sys.stderr)
+        accumulator = OpenLaneAccumulator()
+        outputs = pool.imap(_evaluate_chunk, jobs) if pool else map(_evaluate_chunk, jobs)
+        for chunk, batch in zip(chunks, outputs):
+            accumulator.add_batch(batch)
+            if on_frame is not None:
+                for frame, result in zip(chunk, batch.frame_results()):
                     on_frame(frame, result)
             if bar is not None:
                 bar.update(len(chunk))

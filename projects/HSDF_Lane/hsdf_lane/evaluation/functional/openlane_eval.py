@@ -1,9 +1,8 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Per-frame OpenLane 3D-lane evaluation: the official kit's ``bench()``, step for step.
+"""OpenLane 3D-lane evaluation: the official kit's per-frame ``bench()``, step for step.
 
 Reproduces ``eval/LANE_evaluation/lane3d/eval_3D_lane.py`` of OpenDriveLab/OpenLane (commit
-8a0ce6b) as described in DATA_AND_EVALUATION.md 2.2, vectorised over all GT x prediction pairs
-of a frame:
+8a0ce6b) as described in DATA_AND_EVALUATION.md 2.2:
 
 1. GT: keep points with visibility > 0, then lanes with more than 1 point.
 2. Predictions: keep a lane only if its *first* point has y < 102 and its *last* y > 3 (no
@@ -26,93 +25,245 @@ Mode ``'bevlanedet'`` is the variant that BEV-LaneDet, HeightLane and HSDF-Lane 
 (DATA_AND_EVALUATION.md 2.5): GT keeps points with visibility == 1 only and drops lanes whose
 first and last kept points are at most 3 m apart; the resampled prediction z is smoothed with
 a zero-padded 3-tap moving average; categories are not scored.
+
+:func:`evaluate_frame_batch` runs steps 1-6 and 8 for many frames at once (all lanes of all
+frames in one array, all GT x prediction pairs in another), so that NumPy's per-call cost is
+shared by the frames; only the assignment of step 7 is per frame. Every number is computed by
+the same element-wise operations and per-row reductions as for a single frame, so a batch
+gives exactly the results of its frames scored one by one.
 """
-from dataclasses import dataclass, field
-from functools import cached_property
-from typing import Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .lane_matching import min_cost_lane_assignment
-from .lane_resampling import resample_grouped_lanes
+from .lane_matching import assign_lanes_in_frames
+from .lane_resampling import resample_lane_columns
+from .openlane_protocol import (BEVLANEDET_MODE, COUNT_KEYS, EVAL_MODES, OFFICIAL_MODE,
+                                OPENLANE_PROTOCOL, FrameBatchResult, LaneGroups,
+                                OpenLaneFrameResult, OpenLaneInputError, OpenLaneProtocol,
+                                check_eval_mode)
 
-OFFICIAL_MODE = 'official'
-BEVLANEDET_MODE = 'bevlanedet'
-EVAL_MODES = (OFFICIAL_MODE, BEVLANEDET_MODE)
+__all__ = [
+    'BEVLANEDET_MODE', 'EVAL_MODES', 'OFFICIAL_MODE', 'OPENLANE_PROTOCOL', 'FrameBatchResult',
+    'LaneGroups', 'OpenLaneFrameResult', 'OpenLaneInputError', 'OpenLaneProtocol',
+    'check_eval_mode', 'evaluate_frame', 'evaluate_frame_batch'
+]
 
 
-class OpenLaneInputError(ValueError):
-    """Input that the evaluation cannot score (bad shape, NaN/inf, unreadable JSON ...)."""
+def _first_last(lane_ids: np.ndarray, num_lanes: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points per lane (L,) and the index of each lane's first and last point (clipped to
+    valid indices; meaningless for lanes without points). ``lane_ids`` must be sorted."""
+    counts = np.bincount(lane_ids, minlength=num_lanes)
+    ends = np.cumsum(counts)
+    top = max(lane_ids.shape[0] - 1, 0)
+    return counts, np.minimum(ends - counts, top), np.clip(ends - 1, 0, top)
 
 
-@dataclass(frozen=True)
-class OpenLaneProtocol:
-    """Constants of the official OpenLane protocol (the kit's, independent of any BEV grid).
+def _select_points(xyz: np.ndarray, lane_ids: np.ndarray, visibility: np.ndarray,
+                   lane_is_gt: np.ndarray, mode: str,
+                   protocol: OpenLaneProtocol) -> Tuple[np.ndarray, np.ndarray]:
+    """Step 1 (and the BEV-LaneDet GT loader in that mode) on (3, N) points; predictions
+    have visibility 1."""
+    if mode == OFFICIAL_MODE:
+        keep = visibility > 0
+        return (xyz, lane_ids) if keep.all() else (xyz[:, keep], lane_ids[keep])
+    keep = visibility == 1.0
+    xyz, lane_ids = xyz[:, keep], lane_ids[keep]
+    if xyz.shape[1] == 0:
+        return xyz, lane_ids
+    counts, first, last = _first_last(lane_ids, lane_is_gt.shape[0])
+    length_sq = np.sum(np.square(xyz[:, last] - xyz[:, first]), axis=0)
+    too_short = lane_is_gt & (counts > 0) & (length_sq <= protocol.bevlanedet_min_gt_length**2)
+    keep = ~too_short[lane_ids]
+    return xyz[:, keep], lane_ids[keep]
+
+
+def _crop_to_sample_range(xyz: np.ndarray, lane_ids: np.ndarray, num_lanes: int,
+                          protocol: OpenLaneProtocol) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Steps 2/3 on (3, N) points: first/last-point overlap test (on the points as given),
+    strict range prune, more than 1 point. Returns the kept points, their counts per kept
+    lane and the indices of the kept lanes."""
+    if xyz.shape[1] == 0:
+        return xyz, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    y_samples = protocol.y_samples
+    counts, first, last = _first_last(lane_ids, num_lanes)
+    x, y = xyz[0], xyz[1]
+    overlap = (counts > 0) & (y[first] < y_samples[-1]) & (y[last] > y_samples[0])
+    keep = (overlap[lane_ids] & (y > protocol.prune_y_range[0]) & (y < protocol.prune_y_range[1]) &
+            (x > protocol.x_range[0]) & (x < protocol.x_range[1]))
+    counts = np.bincount(lane_ids[keep], minlength=num_lanes)
+    long_enough = counts > 1
+    keep &= long_enough[lane_ids]
+    kept_lanes = np.flatnonzero(long_enough)
+    return xyz[:, keep], counts[kept_lanes], kept_lanes
+
+
+def _mean_abs_error(diff: np.ndarray, both_visible: np.ndarray) -> np.ndarray:
+    """Mean |diff| over both-visible samples per row, -1 where a row has none."""
+    count = both_visible.sum(axis=-1)
+    total = (diff * both_visible).sum(axis=-1)
+    return np.where(count > 0, total / np.maximum(count, 1), -1.0)
+
+
+def _assign(cost: np.ndarray, num_gt: np.ndarray, num_pred: np.ndarray, pair_start: np.ndarray,
+            match_cost: float) -> np.ndarray:
+    """Step 7: the indices (into ``cost``) of the matched pairs of all frames, in frame order
+    and by GT within a frame. Frames whose every cost is >= ``match_cost`` cannot match
+    whatever the assignment, so they are not assigned."""
+    has_pairs = num_gt * num_pred > 0
+    if not has_pairs.any():
+        return np.zeros(0, dtype=np.int64)
+    can_match = np.zeros_like(has_pairs)
+    can_match[has_pairs] = np.minimum.reduceat(cost, pair_start[has_pairs]) < match_cost
+    pairs, _ = assign_lanes_in_frames(cost, num_gt, num_pred, can_match)
+    return pairs[cost[pairs] < match_cost]
+
+
+def _score_pairs(x: np.ndarray, z: np.ndarray, visible: np.ndarray, categories: np.ndarray,
+                 num_gt: np.ndarray, num_pred: np.ndarray, mode: str,
+                 protocol: OpenLaneProtocol) -> FrameBatchResult:
+    """Steps 6-8 for resampled lanes (R, S) ordered frame by frame, GT before predictions."""
+    num_frames = num_gt.shape[0]
+    num_pairs = num_gt * num_pred
+    pair_start = np.cumsum(num_pairs) - num_pairs
+    row_start = np.cumsum(num_gt + num_pred) - num_gt - num_pred
+    pair_frame = np.repeat(np.arange(num_frames), num_pairs)
+    in_frame = np.arange(pair_frame.shape[0]) - pair_start[pair_frame]
+    columns = num_pred[pair_frame]
+    gt_row = row_start[pair_frame] + in_frame // np.maximum(columns, 1)
+    pred_row = row_start[pair_frame] + num_gt[pair_frame] + in_frame % np.maximum(columns, 1)
+    dx = np.abs(x[gt_row] - x[pred_row])
+    dz = np.abs(z[gt_row] - z[pred_row])
+    gt_vis, pred_vis = visible[gt_row], visible[pred_row]
+    both_visible = gt_vis & pred_vis
+    dist = np.sqrt(dx**2 + dz**2)
+    # num_match = #(d < 1.5) - #(both invisible) counts the close both-visible samples.
+    num_match = np.count_nonzero(both_visible & (dist < protocol.dist_threshold), axis=-1)
+    dist = np.where(both_visible, dist, (gt_vis ^ pred_vis) * protocol.dist_threshold)
+    total = dist.sum(axis=-1)
+    cost = np.where((total > 0) & (total < 1), 1, total.astype(np.int64))
+    pairs = _assign(cost, num_gt, num_pred, pair_start,
+                    protocol.dist_threshold * protocol.num_samples)
+    frame = pair_frame[pairs]
+    gt_row, pred_row = gt_row[pairs], pred_row[pairs]
+    row_visible = np.count_nonzero(visible, axis=-1)
+    pair_match = num_match[pairs].astype(np.float64)
+    recall_hit = pair_match / row_visible[gt_row] >= protocol.ratio_threshold
+    precision_hit = pair_match / row_visible[pred_row] >= protocol.ratio_threshold
+    gt_cat, pred_cat = categories[gt_row], categories[pred_row]
+    category_hit = ((pred_cat == gt_cat) | ((pred_cat == 20) & (gt_cat == 21))) & \
+        (mode == OFFICIAL_MODE)
+    counts = np.zeros((num_frames, len(COUNT_KEYS)), dtype=np.int64)
+    for column, hits in enumerate((recall_hit, precision_hit, category_hit)):
+        counts[:, column] = np.bincount(frame[hits], minlength=num_frames)
+    counts[:, 3], counts[:, 4] = num_gt, num_pred
+    counts[:, 5] = np.bincount(frame, minlength=num_frames)
+    close = protocol.close_index
+    pair_vis, pair_dx, pair_dz = both_visible[pairs], dx[pairs], dz[pairs]
+    return FrameBatchResult(counts, _mean_abs_error(pair_dx[:, :close], pair_vis[:, :close]),
+                            _mean_abs_error(pair_dx[:, close:], pair_vis[:, close:]),
+                            _mean_abs_error(pair_dz[:, :close], pair_vis[:, :close]),
+                            _mean_abs_error(pair_dz[:, close:], pair_vis[:, close:]))
+
+
+def _describe_lane(lane: int, lane_frame: np.ndarray, lane_is_gt: np.ndarray,
+                   frame_lane_start: np.ndarray) -> Tuple[int, str, int]:
+    """(frame, 'GT' or 'predicted', index of the lane among them) of a lane of the batch."""
+    frame = int(lane_frame[lane])
+    first_of_kind = frame_lane_start[frame] if lane_is_gt[lane] else \
+        frame_lane_start[frame] + int(np.count_nonzero(lane_is_gt & (lane_frame == frame)))
+    return frame, 'GT' if lane_is_gt[lane] else 'predicted', int(lane - first_of_kind)
+
+
+def _evaluate_batch(frames: Sequence[Tuple[LaneGroups, LaneGroups]], names: Sequence[str],
+                    mode: str, protocol: OpenLaneProtocol) -> FrameBatchResult:
+    groups = [group for gt_pred in frames for group in gt_pred]  # frame by frame, GT first
+    lanes_per_group = np.array([group.counts.shape[0] for group in groups], dtype=np.int64)
+    num_lanes = int(lanes_per_group.sum())
+    lane_group = np.repeat(np.arange(len(groups)), lanes_per_group)
+    lane_frame, lane_is_gt = lane_group // 2, lane_group % 2 == 0
+    frame_lane_start = (np.cumsum(lanes_per_group) - lanes_per_group)[::2]
+    counts = np.concatenate([group.counts for group in groups]).astype(np.int64, copy=False)
+    lane_ids = np.repeat(np.arange(num_lanes), counts)
+    xyz = np.concatenate([group.points.T for group in groups], axis=1).astype(np.float64,
+                                                                              copy=False)
+    visibility = np.concatenate(
+        [part for gt, pred in frames for part in (gt.visibility, np.ones(pred.points.shape[0]))])
+    categories = np.concatenate([group.categories for group in groups]).astype(np.int64)
+
+    if not np.isfinite(visibility).all():
+        frame, _, lane = _describe_lane(int(lane_ids[~np.isfinite(visibility)][0]), lane_frame,
+                                        lane_is_gt, frame_lane_start)
+        raise OpenLaneInputError(f'{names[frame]}: GT lane {lane} visibility has NaN/inf')
+    xyz, lane_ids = _select_points(xyz, lane_ids, visibility, lane_is_gt, mode, protocol)
+    if not np.isfinite(xyz).all():
+        bad = int(lane_ids[~np.isfinite(xyz).all(axis=0)][0])
+        frame, what, lane = _describe_lane(bad, lane_frame, lane_is_gt, frame_lane_start)
+        raise OpenLaneInputError(f'{names[frame]}: {what} lane {lane} has NaN/inf coordinates' +
+                                 (' among its visible points' if what == 'GT' else ''))
+    xyz, counts, lanes = _crop_to_sample_range(xyz, lane_ids, num_lanes, protocol)
+    y_samples = protocol.y_samples
+    x, z, y_min, y_max = resample_lane_columns(xyz[0], xyz[1], xyz[2], counts, y_samples)
+    finite = np.isfinite(x).all(axis=1) & np.isfinite(z).all(axis=1)
+    if not finite.all():
+        bad = int(lanes[np.flatnonzero(~finite)[0]])
+        frame, what, _ = _describe_lane(bad, lane_frame, lane_is_gt, frame_lane_start)
+        kind = lanes[(lane_frame[lanes] == frame) & (lane_is_gt[lanes] == lane_is_gt[bad])]
+        raise OpenLaneInputError(
+            f'{names[frame]}: a {what} lane (number {int(np.flatnonzero(kind == bad)[0])} after '
+            'pruning) has two points with the same y at an end of its sampled range, so its '
+            'resampled x/z are not finite (the official kit turns this into NaN errors); '
+            'remove the duplicate point')
+    visible = ((x >= protocol.x_range[0]) & (x <= protocol.x_range[1]) &
+               (y_samples >= y_min[:, None]) & (y_samples <= y_max[:, None]))
+    rows = np.flatnonzero(np.count_nonzero(visible, axis=1) > 1)
+    lanes = lanes[rows]
+    x, z, visible = x[rows], z[rows], visible[rows]
+    num_gt = np.bincount(lane_frame[lanes[lane_is_gt[lanes]]], minlength=len(frames))
+    num_pred = np.bincount(lane_frame[lanes[~lane_is_gt[lanes]]], minlength=len(frames))
+    if mode == BEVLANEDET_MODE:
+        padded = np.pad(z, ((0, 0), (1, 1)))
+        third = 1.0 / 3.0
+        smoothed = padded[:, :-2] * third + padded[:, 1:-1] * third + padded[:, 2:] * third
+        z = np.where(lane_is_gt[lanes][:, None], z, smoothed)
+    return _score_pairs(x, z, visible, categories[lanes], num_gt, num_pred, mode, protocol)
+
+
+def evaluate_frame_batch(frames: Sequence[Tuple[LaneGroups, LaneGroups]],
+                         mode: str = OFFICIAL_MODE,
+                         protocol: OpenLaneProtocol = OPENLANE_PROTOCOL,
+                         frame_names: Optional[Sequence[str]] = None) -> FrameBatchResult:
+    """Score several frames at once; equal to scoring them one by one with
+    :func:`evaluate_frame`.
 
     Args:
-        y_start (float): first forward sample in metres. Defaults to 3.
-        y_stop (float): end of the sample range (exclusive). Defaults to 103.
-        num_samples (int): number of forward samples. Defaults to 100 (1 m steps).
-        x_range (tuple[float, float]): lateral evaluation window in metres.
-        prune_y_range (tuple[float, float]): points outside (min, max) forward are dropped.
-        dist_threshold (float): per-sample match distance in metres. Defaults to 1.5.
-        ratio_threshold (float): matched-sample ratio for a TP. Defaults to 0.75.
-        close_range (float): close/far split in metres (close = y <= it). Defaults to 40.
-        bevlanedet_min_gt_length (float): GT lanes whose end points are at most this far
-            apart are dropped in mode ``'bevlanedet'``. Defaults to 3.
+        frames (Sequence[tuple[LaneGroups, LaneGroups]]): per frame its (GT, prediction)
+            lanes; GT points in annotation order, prediction points in increasing y.
+        mode (str): ``'official'`` (default) or ``'bevlanedet'``.
+        protocol (OpenLaneProtocol): protocol constants. Defaults to the official ones.
+        frame_names (Sequence[str], optional): names used in error messages (default: the
+            GT ``file_path``).
+
+    Returns:
+        FrameBatchResult: (F, 6) counts and the per-match errors in frame order.
+
+    Raises:
+        OpenLaneInputError: on NaN/inf values or duplicate end points, naming the first
+            frame (in order) that has one, as a frame-by-frame run would.
     """
-
-    y_start: float = 3.0
-    y_stop: float = 103.0
-    num_samples: int = 100
-    x_range: Tuple[float, float] = (-10.0, 10.0)
-    prune_y_range: Tuple[float, float] = (0.0, 200.0)
-    dist_threshold: float = 1.5
-    ratio_threshold: float = 0.75
-    close_range: float = 40.0
-    bevlanedet_min_gt_length: float = 3.0
-
-    @cached_property
-    def y_samples(self) -> np.ndarray:
-        """(S,) forward sample positions, ``linspace(y_start, y_stop, S, endpoint=False)``."""
-        samples = np.linspace(self.y_start, self.y_stop, self.num_samples, endpoint=False)
-        samples.flags.writeable = False
-        return samples
-
-    @cached_property
-    def close_index(self) -> int:
-        """Index of the first sample beyond ``close_range`` (38 for the official constants)."""
-        return int(np.flatnonzero(self.y_samples > self.close_range)[0])
-
-
-OPENLANE_PROTOCOL = OpenLaneProtocol()
-
-
-@dataclass
-class OpenLaneFrameResult:
-    """What one frame contributes to the global sums (the kit's ``bench()`` return values).
-
-    The four error arrays have one entry per match (``match_count``), -1 where the range had
-    no both-visible sample.
-    """
-
-    recall_tp: int = 0
-    precision_tp: int = 0
-    category_hits: int = 0
-    gt_count: int = 0
-    pred_count: int = 0
-    match_count: int = 0
-    x_error_close: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    x_error_far: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    z_error_close: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    z_error_far: np.ndarray = field(default_factory=lambda: np.zeros(0))
-
-
-def check_eval_mode(mode: str) -> str:
-    """Return ``mode`` if it names an evaluation mode, else raise ValueError."""
-    if mode not in EVAL_MODES:
-        raise ValueError(f'mode must be one of {EVAL_MODES}, got {mode!r}')
-    return mode
+    check_eval_mode(mode)
+    names = list(frame_names) if frame_names is not None else [gt.file_path for gt, _ in frames]
+    if len(frames) == 0:
+        return FrameBatchResult(np.zeros((0, len(COUNT_KEYS)), dtype=np.int64),
+                                *[np.zeros(0) for _ in range(4)])
+    try:
+        return _evaluate_batch(frames, names, mode, protocol)
+    except OpenLaneInputError:
+        if len(frames) == 1:
+            raise
+        for frame, name in zip(frames, names):  # re-raises the first frame's error
+            _evaluate_batch([frame], [name], mode, protocol)
+        raise
 
 
 def _check_lanes(lanes: Sequence, what: str, frame_name: str, allow_empty: bool) -> None:
@@ -125,86 +276,14 @@ def _check_lanes(lanes: Sequence, what: str, frame_name: str, allow_empty: bool)
             raise OpenLaneInputError(f'{frame_name}: {what} lane {idx} has no points')
 
 
-def _group(lanes: Sequence[np.ndarray]) -> Tuple[np.ndarray, np.ndarray]:
-    """All points back to back (N, 3) and the lane index of each point (N,)."""
-    if len(lanes) == 0:
-        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
-    points = np.concatenate(lanes, axis=0).astype(np.float64, copy=False)
-    lane_ids = np.repeat(np.arange(len(lanes)), [lane.shape[0] for lane in lanes])
-    return points, lane_ids
-
-
-def _lane_ends(lane_ids: np.ndarray, num_lanes: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Points per lane (L,) and the index of each lane's first and last point (clipped to
-    valid indices; meaningless for lanes without points)."""
-    counts = np.bincount(lane_ids, minlength=num_lanes)
-    first = np.cumsum(counts) - counts
-    top = max(lane_ids.shape[0] - 1, 0)
-    return counts, np.minimum(first, top), np.clip(first + counts - 1, 0, top)
-
-
-def _crop_to_sample_range(points: np.ndarray, lane_ids: np.ndarray, num_lanes: int,
-                          protocol: OpenLaneProtocol) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Steps 2/3 for all lanes at once: first/last-point overlap test (on the points as
-    given), strict range prune, more than 1 point. Returns the kept points, their counts
-    per kept lane and the indices of the kept lanes."""
-    if points.shape[0] == 0:
-        return points, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    y_samples = protocol.y_samples
-    counts, first, last = _lane_ends(lane_ids, num_lanes)
-    overlap = (counts > 0) & (points[first, 1] < y_samples[-1]) & (points[last, 1] > y_samples[0])
-    x, y = points[:, 0], points[:, 1]
-    keep = (overlap[lane_ids] & (y > protocol.prune_y_range[0]) & (y < protocol.prune_y_range[1]) &
-            (x > protocol.x_range[0]) & (x < protocol.x_range[1]))
-    points, lane_ids = points[keep], lane_ids[keep]
-    counts = np.bincount(lane_ids, minlength=num_lanes)
-    kept_lanes = np.flatnonzero(counts > 1)
-    keep = (counts > 1)[lane_ids]
-    return points[keep], counts[kept_lanes], kept_lanes
-
-
-def _select_gt_points(points: np.ndarray, lane_ids: np.ndarray, visibility: np.ndarray,
-                      num_lanes: int, mode: str,
-                      protocol: OpenLaneProtocol) -> Tuple[np.ndarray, np.ndarray]:
-    """Step 1 (and the BEV-LaneDet GT loader in that mode) for all GT points at once."""
-    if mode == OFFICIAL_MODE:
-        keep = visibility > 0
-        return points[keep], lane_ids[keep]
-    keep = visibility == 1.0
-    points, lane_ids = points[keep], lane_ids[keep]
-    counts, first, last = _lane_ends(lane_ids, num_lanes)
-    if points.shape[0] == 0:
-        return points, lane_ids
-    long_enough = (counts > 0) & (np.sum(np.square(points[last] - points[first]), axis=1)
-                                  > protocol.bevlanedet_min_gt_length**2)
-    keep = long_enough[lane_ids]
-    return points[keep], lane_ids[keep]
-
-
-def _resample_visible(points: np.ndarray, counts: np.ndarray, what: str, frame_name: str,
-                      protocol: OpenLaneProtocol) -> Tuple[np.ndarray, ...]:
-    """Steps 4/5: resampled x, z (L, S), visibility (L, S) and the positions (among the
-    given lanes) of the lanes kept by step 5."""
-    y_samples = protocol.y_samples
-    x, z, y_min, y_max = resample_grouped_lanes(points, counts, y_samples)
-    if not (np.isfinite(x).all() and np.isfinite(z).all()):
-        bad = int(np.flatnonzero(~(np.isfinite(x) & np.isfinite(z)).all(axis=1))[0])
-        raise OpenLaneInputError(
-            f'{frame_name}: a {what} lane (number {bad} after pruning) has two points with the '
-            'same y at an end of its sampled range, so its resampled x/z are not finite '
-            '(the official kit turns this into NaN errors); remove the duplicate point')
-    visible = ((x >= protocol.x_range[0]) & (x <= protocol.x_range[1]) &
-               (y_samples >= y_min[:, None]) & (y_samples <= y_max[:, None]))
-    keep = visible.sum(axis=1) > 1
-    return x[keep], z[keep], visible[keep], np.flatnonzero(keep)
-
-
-def _mean_abs_error(diff: np.ndarray, both_visible: np.ndarray) -> np.ndarray:
-    """Mean |diff| over both-visible samples per row, -1 where a row has none."""
-    count = both_visible.sum(axis=-1)
-    total = (diff * both_visible).sum(axis=-1)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        return np.where(count > 0, total / np.maximum(count, 1), -1.0)
+def _as_groups(lanes: Sequence[np.ndarray], visibility: List[np.ndarray],
+               categories: Sequence[int]) -> LaneGroups:
+    counts = np.array([lane.shape[0] for lane in lanes], dtype=np.int64)
+    points = np.concatenate(lanes).astype(np.float64, copy=False) if len(lanes) else \
+        np.zeros((0, 3))
+    return LaneGroups('', points, counts,
+                      np.concatenate(visibility) if visibility else np.zeros(0),
+                      np.asarray(categories, dtype=np.int64).reshape(-1))
 
 
 def evaluate_frame(gt_lanes: Sequence[np.ndarray],
@@ -245,73 +324,12 @@ def evaluate_frame(gt_lanes: Sequence[np.ndarray],
                                  f'{len(pred_categories)} categories')
     _check_lanes(gt_lanes, 'GT', frame_name, allow_empty=True)
     _check_lanes(pred_lanes, 'predicted', frame_name, allow_empty=False)
-
     for idx, (lane, visibility) in enumerate(zip(gt_lanes, gt_visibility)):
         if np.shape(visibility) != (lane.shape[0], ):
             raise OpenLaneInputError(f'{frame_name}: GT lane {idx} has {lane.shape[0]} points '
                                      f'but visibility of shape {np.shape(visibility)}')
-    gt_points, gt_ids = _group(gt_lanes)
-    visibility = np.concatenate([np.asarray(v, dtype=np.float64) for v in gt_visibility]) \
-        if len(gt_visibility) else np.zeros(0)
-    if not np.isfinite(visibility).all():
-        bad = int(gt_ids[~np.isfinite(visibility)][0])
-        raise OpenLaneInputError(f'{frame_name}: GT lane {bad} visibility has NaN/inf')
-    gt_points, gt_ids = _select_gt_points(gt_points, gt_ids, visibility, len(gt_lanes), mode,
-                                          protocol)
-    pred_points, pred_ids = _group(pred_lanes)
-    for what, points, ids in (('GT', gt_points, gt_ids), ('predicted', pred_points, pred_ids)):
-        finite = np.isfinite(points).all(axis=1)
-        if not finite.all():
-            raise OpenLaneInputError(f'{frame_name}: {what} lane {int(ids[~finite][0])} has '
-                                     'NaN/inf coordinates' +
-                                     (' among its visible points' if what == 'GT' else ''))
-    gt_points, gt_counts, gt_lane_idx = _crop_to_sample_range(gt_points, gt_ids, len(gt_lanes),
-                                                              protocol)
-    pred_points, pred_counts, pred_lane_idx = _crop_to_sample_range(pred_points, pred_ids,
-                                                                    len(pred_lanes), protocol)
-    gt_x, gt_z, gt_vis, gt_keep = _resample_visible(gt_points, gt_counts, 'GT', frame_name,
-                                                    protocol)
-    pred_x, pred_z, pred_vis, pred_keep = _resample_visible(pred_points, pred_counts, 'predicted',
-                                                            frame_name, protocol)
-    gt_cats = np.asarray(gt_categories, dtype=np.int64)[gt_lane_idx[gt_keep]]
-    pred_cats = np.asarray(pred_categories, dtype=np.int64)[pred_lane_idx[pred_keep]]
-    if mode == BEVLANEDET_MODE and pred_z.shape[0] > 0:
-        padded = np.pad(pred_z, ((0, 0), (1, 1)))
-        third = 1.0 / 3.0
-        pred_z = padded[:, :-2] * third + padded[:, 1:-1] * third + padded[:, 2:] * third
-    result = OpenLaneFrameResult(gt_count=gt_x.shape[0], pred_count=pred_x.shape[0])
-    if result.gt_count == 0 or result.pred_count == 0:
-        return result
-
-    dx = np.abs(gt_x[:, None, :] - pred_x[None, :, :])
-    dz = np.abs(gt_z[:, None, :] - pred_z[None, :, :])
-    both_visible = gt_vis[:, None, :] & pred_vis[None, :, :]
-    one_visible = gt_vis[:, None, :] ^ pred_vis[None, :, :]
-    dist = np.where(both_visible, np.sqrt(dx**2 + dz**2),
-                    np.where(one_visible, protocol.dist_threshold, 0.0))
-    both_invisible = protocol.num_samples - (both_visible | one_visible).sum(axis=-1)
-    num_match = (dist < protocol.dist_threshold).sum(axis=-1) - both_invisible
-    total = dist.sum(axis=-1)
-    cost = np.where((total > 0) & (total < 1), 1, total.astype(np.int64))
-
-    gt_idx, pred_idx, _ = min_cost_lane_assignment(cost)
-    matched = cost[gt_idx, pred_idx] < protocol.dist_threshold * protocol.num_samples
-    gt_idx, pred_idx = gt_idx[matched], pred_idx[matched]
-    pair_match = num_match[gt_idx, pred_idx].astype(np.float64)
-    result.match_count = int(gt_idx.shape[0])
-    result.recall_tp = int(
-        np.sum(pair_match / gt_vis[gt_idx].sum(axis=1) >= protocol.ratio_threshold))
-    result.precision_tp = int(
-        np.sum(pair_match / pred_vis[pred_idx].sum(axis=1) >= protocol.ratio_threshold))
-    if mode == OFFICIAL_MODE:
-        gt_cat, pred_cat = gt_cats[gt_idx], pred_cats[pred_idx]
-        result.category_hits = int(
-            np.sum((pred_cat == gt_cat) | ((pred_cat == 20) & (gt_cat == 21))))
-    close = protocol.close_index
-    pair_vis = both_visible[gt_idx, pred_idx]
-    pair_dx, pair_dz = dx[gt_idx, pred_idx], dz[gt_idx, pred_idx]
-    result.x_error_close = _mean_abs_error(pair_dx[:, :close], pair_vis[:, :close])
-    result.x_error_far = _mean_abs_error(pair_dx[:, close:], pair_vis[:, close:])
-    result.z_error_close = _mean_abs_error(pair_dz[:, :close], pair_vis[:, :close])
-    result.z_error_far = _mean_abs_error(pair_dz[:, close:], pair_vis[:, close:])
-    return result
+    gt = _as_groups(gt_lanes, [np.asarray(v, dtype=np.float64) for v in gt_visibility],
+                    gt_categories)
+    pred = _as_groups(pred_lanes, [np.ones(lane.shape[0]) for lane in pred_lanes], pred_categories)
+    batch = evaluate_frame_batch([(gt, pred)], mode, protocol, [frame_name])
+    return batch.frame_results()[0]

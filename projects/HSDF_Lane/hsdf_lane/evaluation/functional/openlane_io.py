@@ -12,12 +12,15 @@ z up) in increasing y.
 import json
 import os
 import os.path as osp
-from typing import Iterator, List, NamedTuple, Optional, Sequence
+import struct
+from typing import Iterator, List, NamedTuple, Optional, Sequence, Tuple, Union
 
+import msgspec
 import numpy as np
 
-from ...structures.camera_frames import openlane_lane_to_ground
-from .openlane_eval import OpenLaneInputError
+from ...structures.camera_frames import (OPENCV_TO_WAYMO_CAM, R_GC, R_VG,
+                                         openlane_opencv_cam_to_ground)
+from .openlane_protocol import LaneGroups, OpenLaneInputError
 from .openlane_gt_reader import read_openlane_gt
 
 
@@ -35,6 +38,29 @@ class OpenLaneFrame(NamedTuple):
     lanes: List[np.ndarray]
     visibility: List[np.ndarray]
     categories: List[int]
+
+
+def _to_frame(groups: LaneGroups) -> OpenLaneFrame:
+    """The lanes of ``groups`` as per-lane lists."""
+    cuts = np.cumsum(groups.counts)[:-1]
+    lanes = np.split(groups.points, cuts) if groups.counts.shape[0] else []
+    visibility = np.split(groups.visibility, cuts) if groups.counts.shape[0] else []
+    return OpenLaneFrame(groups.file_path, lanes, visibility, groups.categories.tolist())
+
+
+class _PredLane(msgspec.Struct):
+    xyz: List[Tuple[float, float, float]]
+    category: int
+
+
+class _PredFrame(msgspec.Struct):
+    lane_lines: List[_PredLane]
+    file_path: str = ''
+
+
+_PRED_DECODER = msgspec.json.Decoder(_PredFrame)
+_WAYMO_TO_OPENCV_CAM = np.linalg.inv(OPENCV_TO_WAYMO_CAM)
+_R_VG_INV = np.linalg.inv(R_VG)
 
 
 def frame_key(path: str) -> str:
@@ -98,17 +124,40 @@ def list_json_files(root: str) -> List[str]:
 
 def _read_bytes(path: str, what: str) -> bytes:
     try:
-        with open(path, 'rb') as handle:
-            return handle.read()
+        with open(path, 'rb', buffering=0) as handle:
+            return handle.readall()
     except FileNotFoundError:
         raise OpenLaneInputError(f'{what} file {path} does not exist') from None
 
 
-def load_gt_frame(path: str, decoder: str = 'fast') -> OpenLaneFrame:
+def _to_ground(xyz: np.ndarray, extrinsic: np.ndarray, path: str) -> np.ndarray:
+    """(3, N) Waymo-camera points -> (N, 3) ground frame, as :func:`openlane_lane_to_ground`.
+
+    The same arithmetic, without the helper's per-call validation cost when ``extrinsic`` is
+    clearly rigid (finite, last row exactly 0 0 0 1, rotation determinant far from 0); any
+    other matrix goes through :func:`openlane_opencv_cam_to_ground` and its checks.
+    """
+    (r00, r01, r02, _), (r10, r11, r12, _), (r20, r21, r22, _), last_row = extrinsic.tolist()
+    determinant = (r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20) + r02 *
+                   (r10 * r21 - r11 * r20))
+    if last_row == [0.0, 0.0, 0.0, 1.0] and np.isfinite(extrinsic).all() and \
+            abs(determinant) >= 1e-5:  # clearly rigid: skip the checks of the helper
+        cam_to_ground = np.eye(4)
+        cam_to_ground[:3, :3] = _R_VG_INV @ extrinsic[:3, :3] @ R_VG @ R_GC
+        cam_to_ground[2, 3] = extrinsic[2, 3]
+    else:
+        try:
+            cam_to_ground = openlane_opencv_cam_to_ground(extrinsic)
+        except ValueError as err:
+            raise OpenLaneInputError(f'{path}: {err}') from None
+    return (cam_to_ground[:3, :3] @ (_WAYMO_TO_OPENCV_CAM @ xyz) + cam_to_ground[:3, 3:4]).T
+
+
+def read_gt_groups(path: str, decoder: str = 'fast') -> LaneGroups:
     """Read an OpenLane GT JSON and convert its visible points to the ground frame.
 
     Only points with visibility > 0 are kept (the first step of the official evaluation),
-    converted with :func:`openlane_lane_to_ground` (E' inv(M), DATA_AND_EVALUATION 1.4).
+    converted as :func:`openlane_lane_to_ground` does (E' inv(M), DATA_AND_EVALUATION 1.4).
 
     Args:
         path (str): GT JSON file.
@@ -116,20 +165,20 @@ def load_gt_frame(path: str, decoder: str = 'fast') -> OpenLaneFrame:
             :mod:`.openlane_gt_reader`).
 
     Returns:
-        OpenLaneFrame: visible GT lanes (n_i, 3), their visibility values and categories.
+        LaneGroups: the visible GT points of all lanes (N, 3), their visibility values and
+        the categories.
 
     Raises:
         OpenLaneInputError: unreadable file, malformed JSON, missing fields, wrong shapes.
     """
     record = read_openlane_gt(_read_bytes(path, 'GT'), path, decoder)
-    counts = [xyz.shape[1] for xyz in record.xyz]
-    try:
-        ground = openlane_lane_to_ground(
-            np.concatenate(record.xyz, axis=1) if counts else np.zeros((3, 0)), record.extrinsic)
-    except ValueError as err:
-        raise OpenLaneInputError(f'{path}: {err}') from None
-    lanes = np.split(ground, np.cumsum(counts)[:-1]) if counts else []
-    return OpenLaneFrame(record.file_path, lanes, record.visibility, record.categories)
+    return LaneGroups(record.file_path, _to_ground(record.xyz, record.extrinsic, path),
+                      record.counts, record.visibility, record.categories)
+
+
+def load_gt_frame(path: str, decoder: str = 'fast') -> OpenLaneFrame:
+    """:func:`read_gt_groups` as per-lane lists (:class:`OpenLaneFrame`)."""
+    return _to_frame(read_gt_groups(path, decoder))
 
 
 def _field(container: dict, name: str, source: str):
@@ -181,14 +230,54 @@ def parse_pred_frame(content, source: str) -> OpenLaneFrame:
     return OpenLaneFrame(file_path, lanes, [np.ones(len(lane)) for lane in lanes], categories)
 
 
-def load_pred_frame(path: str) -> OpenLaneFrame:
-    """Read and validate one prediction JSON (see :func:`parse_pred_frame`)."""
+def _decode_pred_fast(data: bytes) -> Optional[LaneGroups]:
+    """Typed ``msgspec`` decode of a well-formed prediction JSON; None for anything else."""
+    try:
+        frame = _PRED_DECODER.decode(data)
+    except (msgspec.DecodeError, UnicodeDecodeError):
+        return None
+    flat = [value for lane in frame.lane_lines for point in lane.xyz for value in point]
+    counts = np.array([len(lane.xyz) for lane in frame.lane_lines], dtype=np.int64)
+    # struct packs Python floats into doubles faster than np.array (and gives a copy).
+    points = np.frombuffer(bytearray(struct.pack(f'{len(flat)}d', *flat))).reshape(-1, 3)
+    if (counts == 0).any() or not np.isfinite(points).all():
+        return None
+    return LaneGroups(frame.file_path, points, counts, np.ones(points.shape[0]),
+                      np.array([lane.category for lane in frame.lane_lines], dtype=np.int64))
+
+
+def read_pred_groups(path: str) -> LaneGroups:
+    """Read one prediction JSON: ``msgspec`` for well-formed files, else the validating
+    :func:`parse_pred_frame` (which names what is wrong).
+
+    Args:
+        path (str): prediction JSON file.
+
+    Returns:
+        LaneGroups: the predicted points of all lanes (M, 3), all-ones visibility and the
+        categories.
+
+    Raises:
+        OpenLaneInputError: unreadable file, malformed JSON, missing fields, wrong shapes.
+    """
     data = _read_bytes(path, 'prediction')
+    groups = _decode_pred_fast(data)
+    if groups is not None:
+        return groups
     try:
         content = json.loads(data)
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise OpenLaneInputError(f'{path}: malformed JSON: {err}') from None
-    return parse_pred_frame(content, path)
+    frame = parse_pred_frame(content, path)
+    counts = np.array([lane.shape[0] for lane in frame.lanes], dtype=np.int64)
+    points = np.concatenate(frame.lanes) if frame.lanes else np.zeros((0, 3))
+    return LaneGroups(frame.file_path, points, counts, np.ones(points.shape[0]),
+                      np.array(frame.categories, dtype=np.int64))
+
+
+def load_pred_frame(path: str) -> OpenLaneFrame:
+    """Read and validate one prediction JSON (see :func:`parse_pred_frame`)."""
+    return _to_frame(read_pred_groups(path))
 
 
 def pred_frame_to_json(file_path: str, lanes: Sequence[np.ndarray],
@@ -228,8 +317,8 @@ def iter_chunks(items: Sequence, chunk_size: int) -> Iterator[Sequence]:
         yield items[start:start + chunk_size]
 
 
-def check_frame_join(gt_frame: OpenLaneFrame, pred_frame: OpenLaneFrame,
-                     pred_path: str) -> Optional[str]:
+def check_frame_join(gt_frame: Union[OpenLaneFrame, LaneGroups],
+                     pred_frame: Union[OpenLaneFrame, LaneGroups], pred_path: str) -> Optional[str]:
     """The error message if a prediction's ``file_path`` names another frame, else None."""
     if pred_frame.file_path and frame_key(pred_frame.file_path) != frame_key(gt_frame.file_path):
         return (f'{pred_path}: file_path {pred_frame.file_path!r} does not match the GT '

@@ -16,10 +16,9 @@ from typing import Dict, Optional
 
 import numpy as np
 
-from .openlane_eval import BEVLANEDET_MODE, OFFICIAL_MODE, OpenLaneFrameResult, check_eval_mode
+from .openlane_protocol import (BEVLANEDET_MODE, COUNT_KEYS, ERROR_KEYS, OFFICIAL_MODE,
+                                FrameBatchResult, OpenLaneFrameResult, check_eval_mode)
 
-COUNT_KEYS = ('recall_tp', 'precision_tp', 'category_hits', 'gt_count', 'pred_count', 'match_count')
-ERROR_KEYS = ('x_error_close', 'x_error_far', 'z_error_close', 'z_error_far')
 RATE_KEYS = ('F1', 'recall', 'precision', 'category_accuracy')
 
 
@@ -47,6 +46,15 @@ class OpenLaneAccumulator:
             self.counts[key] += int(getattr(result, key))
         for key in ERROR_KEYS:
             values = np.ascontiguousarray(getattr(result, key), dtype=np.float64)
+            self._errors[key].frombytes(values.tobytes())
+
+    def add_batch(self, batch: FrameBatchResult) -> None:
+        """Add the frames of a :class:`FrameBatchResult`, in order."""
+        self.num_frames += batch.counts.shape[0]
+        for key, total in zip(COUNT_KEYS, batch.counts.sum(axis=0).tolist()):
+            self.counts[key] += total
+        for key in ERROR_KEYS:
+            values = np.ascontiguousarray(getattr(batch, key), dtype=np.float64)
             self._errors[key].frombytes(values.tobytes())
 
     def merge(self, other: 'OpenLaneAccumulator') -> None:

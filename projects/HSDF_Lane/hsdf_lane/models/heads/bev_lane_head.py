@@ -1,6 +1,6 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """BEV lane head: lane segmentation, instance embedding and lateral offset on the BEV grid."""
-from typing import Dict, Optional
+from typing import Dict, Optional, Sequence
 
 import torch.nn.functional as F
 from mmengine.model import BaseModule
@@ -41,6 +41,9 @@ class BEVLaneHead(BaseModule):
         in_channels (int): channels C of the BEV feature.
         upsample_first (bool): apply the official x2 upsample / resize back. Defaults to True.
         embedding_channels (int): embedding dimension. Defaults to 2 (official).
+        channels (Sequence[int]): (narrow, wide) widths of the blocks, official (64, 128): the
+            residual blocks C -> narrow -> wide and wide -> narrow -> narrow, the neck
+            narrow -> wide -> narrow and the branches narrow -> wide -> narrow -> k.
         dropout (float): Dropout2d probability in the residual blocks. Defaults to 0.2.
         norm_cfg (dict, optional): norm layer config; None means BN.
         loss_seg (dict, optional): segmentation loss config, called as
@@ -60,6 +63,7 @@ class BEVLaneHead(BaseModule):
                  in_channels: int,
                  upsample_first: bool = True,
                  embedding_channels: int = 2,
+                 channels: Sequence[int] = (64, 128),
                  dropout: float = 0.2,
                  norm_cfg: Optional[dict] = None,
                  loss_seg: Optional[dict] = None,
@@ -81,10 +85,16 @@ class BEVLaneHead(BaseModule):
             loss_offset = dict(type='LaneOffsetLoss', normalize='all_pixels', loss_weight=60.0)
         self.in_channels = in_channels
         self.upsample_first = bool(upsample_first)
-        self.lift_block = LaneResidualBlock(in_channels, 64, 128, dropout, norm_cfg)
-        self.reduce_block = LaneResidualBlock(128, 64, 64, dropout, norm_cfg)
-        self.branches = LaneMultiBranchHead(64,
+        if len(channels) != 2 or min(channels) <= 0:
+            raise ValueError(f'BEVLaneHead: channels must be two positive ints (narrow, wide), '
+                             f'got {channels}')
+        narrow, wide = (int(c) for c in channels)
+        self.lift_block = LaneResidualBlock(in_channels, narrow, wide, dropout, norm_cfg)
+        self.reduce_block = LaneResidualBlock(wide, narrow, narrow, dropout, norm_cfg)
+        self.branches = LaneMultiBranchHead(narrow,
                                             dict(seg=1, embedding=embedding_channels, offset=1),
+                                            neck_channels=wide,
+                                            hidden_channels=(wide, narrow),
                                             norm_cfg=norm_cfg)
         self.loss_seg = MODELS.build(loss_seg)
         self.loss_embedding = MODELS.build(loss_embedding)

@@ -13,6 +13,7 @@ from torch import Tensor, nn
 
 from ...registry import MODELS
 from ...structures.bev_grid import BEVGrid
+from ..utils.fourier_encoding import fourier_encode
 
 GEO_ENCODINGS = ('learned', 'height')
 
@@ -98,9 +99,7 @@ class LSPE(BaseModule):
             self.register_buffer('planar_coords',
                                  torch.stack((x_norm, y_norm), -1).float(),
                                  persistent=False)
-            self.register_buffer('frequencies',
-                                 math.pi * 2.0**torch.arange(num_frequencies).float(),
-                                 persistent=False)
+            self.num_frequencies = int(num_frequencies)
             self.geo_projection = nn.Linear(3 + 6 * num_frequencies, embed_dims)
 
     def forward(self, heatmap: Tensor, height: Optional[Tensor] = None) -> Tensor:
@@ -146,8 +145,7 @@ class LSPE(BaseModule):
         planar = self.planar_coords.unsqueeze(0).expand(batch_size, -1, -1, -1)
         scaled_height = height.permute(0, 2, 3, 1) / self.height_scale
         coords = torch.cat((planar.to(height.dtype), scaled_height), dim=-1).flatten(1, 2)
-        scaled = coords.unsqueeze(-1) * self.frequencies.to(coords.dtype)
-        features = torch.cat((coords, scaled.sin().flatten(2), scaled.cos().flatten(2)), dim=-1)
+        features = fourier_encode(coords, self.num_frequencies).to(height.dtype)
         return self.geo_projection(features)
 
     @staticmethod

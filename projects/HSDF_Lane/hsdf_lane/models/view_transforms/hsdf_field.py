@@ -16,7 +16,6 @@ Normalised coordinates: forward and lateral map the grid window to [-1, 1]; the 
 coordinate is the *relative* position inside the cell's [z_min, z_max] range (as the official
 code), given by the sampler.
 """
-import math
 from typing import Optional
 
 import torch
@@ -24,25 +23,7 @@ from torch import Tensor, nn
 
 from ...registry import MODELS
 from ...structures.bev_grid import BEVGrid
-
-
-def fourier_encode(coords: Tensor, num_frequencies: int) -> Tensor:
-    """NeRF positional encoding gamma with the raw coordinates kept.
-
-    Args:
-        coords (Tensor): (..., D) coordinates, roughly in [-1, 1].
-        num_frequencies (int): L, the number of octaves.
-
-    Returns:
-        Tensor: (..., D + 2 L D) float32 ``[coords, sin(pi 2^0 coords), cos(pi 2^0 coords),
-        ...]``, computed in fp32.
-    """
-    coords = coords.float()
-    freqs = math.pi * (2.0**torch.arange(num_frequencies, device=coords.device,
-                                          dtype=torch.float32))
-    scaled = coords[..., None, :] * freqs[:, None]  # (..., L, D)
-    parts = torch.stack((torch.sin(scaled), torch.cos(scaled)), dim=-2)  # (..., L, 2, D)
-    return torch.cat((coords, parts.flatten(-3)), dim=-1)
+from ..utils.fourier_encoding import fourier_encode
 
 
 @MODELS.register_module()

@@ -1,0 +1,83 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Every config under configs/ loads, and its model, datasets and evaluators build.
+
+Datasets are pointed at tiny data made here: a synthetic OpenLane-format set (also laid out as
+lane3d_300, with every scenario list the configs name) and an Apollo-format fixture.
+"""
+import glob
+import os
+import os.path as osp
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+from mmengine.config import Config
+from mmengine.registry import init_default_scope
+
+from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.hsdf_lane.registry import DATASETS, METRICS, MODELS
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO_ROOT / 'tests' / 'test_datasets'))
+from lane_fixture_writer import apollo_record, write_apollo_frame, write_jsonl  # noqa: E402
+
+CONFIGS = sorted(glob.glob(str(REPO_ROOT / 'configs' / '**' / '*.py'), recursive=True))
+EXPERIMENTS = sorted(glob.glob(str(REPO_ROOT / 'configs' / 'hsdf_lane' / '*.py')))
+APOLLO_FRAMES = ['images/00/0000001.jpg', 'images/06/0000002.jpg']
+
+
+@pytest.fixture(scope='module')
+def data_roots(tmp_path_factory):
+    """(openlane_root, apollo_root) with every file the configs reference."""
+    root = str(tmp_path_factory.mktemp('openlane'))
+    generate_synthetic_openlane(root, 2, 2, seed=1, image_size=(320, 224), progress=False)
+    for name in ('intersection', ):  # the synthetic roads have none: an empty list
+        open(osp.join(root, 'lane3d_1000', 'test', f'1000_{name}.txt'), 'w').close()
+    shutil.copytree(osp.join(root, 'lane3d_1000'), osp.join(root, 'lane3d_300'))
+    for path in glob.glob(osp.join(root, 'lane3d_300', 'test', '1000_*.txt')):
+        os.rename(path, path.replace('1000_', ''))
+    apollo = str(tmp_path_factory.mktemp('apollo'))
+    for frame in APOLLO_FRAMES:
+        write_apollo_frame(apollo, frame)
+    for split in ('standard', 'rare_subset', 'illus_chg'):
+        for subset in ('train', 'test'):
+            write_jsonl(osp.join(apollo, 'data_splits', split, f'{subset}.json'),
+                        [apollo_record(frame) for frame in APOLLO_FRAMES])
+    return root, apollo
+
+
+@pytest.mark.parametrize('path', CONFIGS, ids=lambda p: osp.relpath(p, REPO_ROOT))
+def test_config_loads(path):
+    cfg = Config.fromfile(path)
+    assert len(cfg.keys()) > 0
+
+
+def _point_at(dataset_cfg, root):
+    dataset_cfg.data_root = root
+    dataset_cfg.ann_file = dataset_cfg.get('ann_file', '')
+
+
+@pytest.mark.parametrize('path', EXPERIMENTS, ids=lambda p: osp.basename(p))
+def test_experiment_builds(path, data_roots):
+    cfg = Config.fromfile(path)
+    init_default_scope(cfg.get('default_scope', 'mmdet3d'))
+    if 'model' not in cfg:  # the geometry-core configs
+        assert MODELS.build(cfg.view_transform) is not None
+        return
+    model = MODELS.build(cfg.model)
+    assert type(model).__name__ == 'HSDFLane'
+    openlane_root, apollo_root = data_roots
+    is_apollo = cfg.train_dataloader.dataset.type == 'ApolloLaneDataset'
+    root = apollo_root if is_apollo else openlane_root
+    for loader in ('train_dataloader', 'val_dataloader'):
+        dataset_cfg = cfg[loader].dataset
+        _point_at(dataset_cfg, root)
+        dataset = DATASETS.build(dataset_cfg)
+        assert len(dataset) > 0
+        packed = dataset[0]
+        assert tuple(packed['inputs']['img'].shape[-2:]) == tuple(cfg.model.input_size)
+    for metric_cfg in cfg.val_evaluator:
+        if 'data_root' in metric_cfg:
+            metric_cfg.data_root = root
+        assert METRICS.build(metric_cfg) is not None
