@@ -7,12 +7,16 @@ default_hooks = dict(
     param_scheduler=dict(type='ParamSchedulerHook'),
     checkpoint=dict(type='CheckpointHook', interval=1, max_keep_ckpts=3),
     sampler_seed=dict(type='DistSamplerSeedHook'))
+# LaneEpochSeedHook reseeds all RNGs per epoch so --resume continues exactly like an
+# uninterrupted run; SyncBuffersHook averages BatchNorm statistics over the ranks after every
+# epoch, so every rank validates the checkpoint that is saved.
+custom_hooks = [dict(type='LaneEpochSeedHook'), dict(type='SyncBuffersHook')]
 env_cfg = dict(
     cudnn_benchmark=False,
     mp_cfg=dict(mp_start_method='fork', opencv_num_threads=0),
     dist_cfg=dict(backend='nccl'))  # use 'gloo' for CPU-only distributed runs
-# DDP wrapper that also works for CPU (gloo) runs; identical to mmengine's on GPUs.
-model_wrapper_cfg = dict(type='LaneDistributedDataParallel', find_unused_parameters=False)
+# The plugin makes LaneDistributedDataParallel (CPU/gloo-safe, identical on GPUs) the Runner's
+# default DDP wrapper, so no model_wrapper_cfg is needed.
 vis_backends = [dict(type='LocalVisBackend'), dict(type='TensorboardVisBackend')]
 visualizer = dict(type='Visualizer', vis_backends=vis_backends, name='visualizer')
 log_processor = dict(type='LogProcessor', window_size=50, by_epoch=True)

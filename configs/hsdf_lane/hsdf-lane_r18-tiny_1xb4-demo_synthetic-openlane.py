@@ -36,7 +36,7 @@ train_pipeline = [
     dict(type='LanePhotoMetricAug'),
     dict(type='GenerateBEVLaneTargets', bev_grid=bev_grid, heatmap_sigma=1.0, heatmap_radius=3,
          min_lane_length=3.0),
-    dict(type='GenerateImageLaneTargets', output_size=image_target_size, thickness=1),
+    dict(type='GenerateImageLaneTargets', output_size=image_target_size, thickness=2),
     dict(type='PackLaneInputs')
 ]
 test_pipeline = [
@@ -64,6 +64,6 @@ param_scheduler = [
     dict(type='CosineAnnealingLR', by_epoch=True, begin=0, end=max_epochs, T_max=max_epochs,
          eta_min=0.0, convert_to_iter_based=True)
 ]
-train_cfg = dict(max_epochs=max_epochs, val_interval=max_epochs)
+train_cfg = dict(max_epochs=max_epochs, val_interval=1)
 env_cfg = dict(dist_cfg=dict(backend='gloo'))
 default_hooks = dict(logger=dict(interval=20), checkpoint=dict(interval=max_epochs))

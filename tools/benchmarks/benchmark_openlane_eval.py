@@ -5,9 +5,10 @@ Writes an OpenLane-sized synthetic set (DATA_AND_EVALUATION.md 1.2: about 280 KB
 per frame, lanes of 500-1800 points in the Waymo camera frame running far beyond the visible
 range, 17-29 % of the points visible, ``uv`` sampled separately) plus official-format
 predictions, then runs the CLI end to end (a fresh process, JSON files on disk) with 1 and 2
-workers, ``--repeats`` times each, and reports the best and the median wall time, the
-speed-up over the official kit and the peak resident memory of the process tree (from one
-more run, sampled every 5 ms so that the sampling does not slow the timed runs). Every
+workers, ``--repeats`` times each, and reports the best and the median wall time, the median
+CPU time of all its processes (less sensitive than wall time to other load on the machine),
+the speed-up over the official kit and the peak resident memory of the process tree (from
+one more run, sampled every 5 ms so that the sampling does not slow the timed runs). Every
 setting must give the same metrics.
 
 The official kit could not be run here; its figures are quoted from DATA_AND_EVALUATION.md
@@ -22,10 +23,13 @@ import argparse
 import json
 import os
 import os.path as osp
+import resource
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from typing import Tuple
 
 import numpy as np
 
@@ -153,11 +157,15 @@ def cli_command(root: str, workers: int, decoder: str, out: str) -> list:
     ]
 
 
-def time_cli(command: list) -> float:
-    """Wall time of one CLI run in seconds (a fresh process, nothing else measured)."""
+def time_cli(command: list) -> Tuple[float, float]:
+    """Wall time and CPU time (user + system, all processes of the run) of one CLI run in
+    seconds; a fresh process, nothing else measured."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run(command, stdout=subprocess.DEVNULL, check=True)
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def peak_rss_mb(command: list) -> float:
@@ -191,7 +199,7 @@ def main() -> None:
     print('official kit figures are QUOTED from DATA_AND_EVALUATION.md 3.1 (2-core machine, '
           'single process), not measured here; speed-up = quoted kit time / our time')
     header = (f'{"frames":>6} {"GT MB":>6} {"decoder":>7} {"workers":>7} {"best s":>7} '
-              f'{"median s":>8} {"speed-up best":>13} {"speed-up median":>15} '
+              f'{"median s":>8} {"CPU s":>6} {"speed-up best":>13} {"speed-up median":>15} '
               f'{"peak RSS MB":>11} {"RSS / kit":>9}')
     rows = []
     print(header)
@@ -206,8 +214,10 @@ def main() -> None:
             for workers in args.workers:
                 out = osp.join(root, f'metrics_{workers}_{decoder}.json')
                 command = cli_command(root, workers, decoder, out)
-                times = sorted(time_cli(command) for _ in range(args.repeats))
-                best, median = times[0], times[len(times) // 2]
+                runs = [time_cli(command) for _ in range(args.repeats)]
+                best, median = min(run[0] for run in runs), statistics.median(run[0]
+                                                                              for run in runs)
+                cpu = statistics.median(run[1] for run in runs)
                 peak = peak_rss_mb(command)
                 with open(out) as handle:
                     metrics = json.load(handle)
@@ -218,7 +228,7 @@ def main() -> None:
                 fast_kit, slow_kit = quoted.get('seconds', (float('nan'), ) * 2)
                 kit_rss = quoted.get('peak_rss_mb', float('nan'))
                 rows.append(f'{num_frames:>6} {size:>6.0f} {decoder:>7} {workers:>7} '
-                            f'{best:>7.3f} {median:>8.3f} '
+                            f'{best:>7.3f} {median:>8.3f} {cpu:>6.3f} '
                             f'{fast_kit / best:>6.1f}-{slow_kit / best:<5.1f}x '
                             f'{fast_kit / median:>7.1f}-{slow_kit / median:<5.1f}x '
                             f'{peak:>11.0f} {peak / kit_rss:>9.2f}')

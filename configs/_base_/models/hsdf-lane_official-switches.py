@@ -8,5 +8,5 @@ official_switches = dict(
         loss_eikonal=dict(reduction='pair_mean')),
     heatmap_head=dict(grad_scale=0.2),
     lspe=dict(geo_encoding='learned', detach_heatmap=True),
-    transformer=dict(projection_convention='official'),
+    transformer=dict(projection_convention='official', query_content='embedding'),
     post_processor=dict(row_coordinate='top_edge'))

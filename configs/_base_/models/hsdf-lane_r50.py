@@ -2,7 +2,8 @@
 # stride 16), HSDF view transform, lane heatmap + LSPE, a 2-layer height-guided deformable
 # transformer, the BEV lane head and the 2D auxiliary head (training only).
 # Paper-faithful switches (see the README): LSPE p_geo from the height map, heatmap not detached,
-# no x0.2 gradient scale, cell-centre rows in post-processing. The *_official experiment configs
+# no x0.2 gradient scale, the HSDF feature in the BEV queries (Fig. 2), cell-centre rows in
+# post-processing. The *_official experiment configs
 # flip them to reproduce the released checkpoints. Loss details the paper omits follow the
 # official code (BCE pos_weight 10 + IoU, hinge push-pull, offset normalised by all pixels).
 # The grid and the input size come from the experiment config (configs/_base_/bev_geometry.py).
@@ -43,6 +44,7 @@ model = dict(
         embed_dims=embed_dims,
         num_layers=2,
         projection_convention='paper',
+        query_content='embedding+hsdf',
         layer_cfg=dict(
             type='HeightGuidedTransformerLayer',
             feedforward_channels=embed_dims,

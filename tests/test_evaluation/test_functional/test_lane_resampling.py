@@ -3,7 +3,7 @@
 import numpy as np
 from scipy.interpolate import interp1d
 
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import resample_lanes_in_y
+from projects.HSDF_Lane.hsdf_lane.evaluation.functional import lane_resampling, resample_lanes_in_y
 
 Y_SAMPLES = np.linspace(3, 103, 100, endpoint=False)
 
@@ -42,3 +42,16 @@ def test_extrapolates_linearly_and_flags_duplicate_end_points():
         x, _, _, _ = resample_lanes_in_y([duplicate_end], np.array([15.0, 25.0]))
     assert np.isfinite(x[0, 0]) and not np.isfinite(x[0, 1])
     assert resample_lanes_in_y([], Y_SAMPLES)[0].shape == (0, 100)
+
+
+def test_sample_counts_equal_searchsorted_at_the_float_edges():
+    rng = np.random.default_rng(3)
+    values = np.concatenate([
+        rng.uniform(-300, 400, 20000), Y_SAMPLES,
+        np.nextafter(Y_SAMPLES, -np.inf),
+        np.nextafter(Y_SAMPLES, np.inf),
+        [0.0, -0.0, 1e-300, 1.5, 2**53 + 2.0, 1e300, -np.inf, np.inf]
+    ])
+    for samples in (Y_SAMPLES, Y_SAMPLES + 0.5):  # the integer shortcut and the general path
+        np.testing.assert_array_equal(lane_resampling._samples_at_or_below(values, samples),
+                                      np.searchsorted(samples, values, side='right'))

@@ -42,16 +42,18 @@ def resample_lanes_in_y(
 
 
 def _samples_at_or_below(y: np.ndarray, y_samples: np.ndarray) -> np.ndarray:
-    """``searchsorted(y_samples, y, side='right')`` for finite ``y``: the number of samples
-    at or below each value.
+    """``searchsorted(y_samples, y, side='right')``: the number of samples at or below each
+    value.
 
     For samples at consecutive integers (the kits' 3, 4, ..., 102) it is
-    ``clip(floor(y - y_0) + 1, 0, S)``, exactly: ``y - y_0`` is exact for y >= y_0 / 2
-    (Sterbenz), and below that it is negative however it rounds.
+    ``clip(floor(y - y_0) + 1, 0, S)``, exactly: ``y - y_0`` is exact for y_0 / 2 <= y <=
+    2 y_0 (Sterbenz) and for larger y below 2^53 (y_0 is then a multiple of the float spacing
+    at y); beyond, and below y_0 / 2, rounding cannot move it across the clip bounds.
     """
     start = float(y_samples[0])
     if start.is_integer() and start > 0 and np.array_equal(
-            y_samples, start + np.arange(y_samples.shape[0], dtype=np.float64)):
+            y_samples, start + np.arange(y_samples.shape[0], dtype=np.float64)) and \
+            not np.isnan(y).any():
         below = np.floor(y - start)
         below += 1
         np.clip(below, 0, y_samples.shape[0], out=below)

@@ -7,6 +7,7 @@ chunks, and dropped, so memory stays bounded whatever the number of frames: only
 sums and one error value per matched pair are kept. Results are accumulated in list order,
 so any worker count and chunk size give exactly the numbers of a single frame-by-frame pass.
 """
+import math
 import os.path as osp
 import sys
 from typing import TYPE_CHECKING, Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
@@ -21,6 +22,7 @@ if TYPE_CHECKING:
     from multiprocessing.pool import Pool
 
 _MAX_LISTED = 10
+_CHUNKS_PER_WORKER = 4
 
 
 class DirEvalPlan(NamedTuple):
@@ -162,7 +164,8 @@ def evaluate_openlane_dirs(
         mode (str): ``'official'`` (default) or ``'bevlanedet'``.
         workers (int): worker processes; 1 evaluates in this process.
         decoder (str): GT JSON decoder, ``'fast'`` or ``'stdlib'``.
-        chunk_size (int): frames per task sent to a worker.
+        chunk_size (int): frames read and scored together (a task of a worker); with
+            several workers at most 1 / (4 x workers) of the frames.
         progress (bool): show an mmengine progress bar on stderr.
         on_frame (callable, optional): called as ``on_frame(frame, result)`` in list order.
 
@@ -177,6 +180,9 @@ def evaluate_openlane_dirs(
     bar = None
     try:
         plan = plan_dir_eval(gt_dir, pred_dir, test_list)
+        if workers > 1:  # a few chunks per worker, so that the workers finish together
+            balanced = math.ceil(len(plan.frames) / (workers * _CHUNKS_PER_WORKER))
+            chunk_size = max(1, min(chunk_size, balanced))
         chunks = list(iter_chunks(plan.frames, chunk_size))
         jobs = [_ChunkJob(gt_dir, pred_dir, chunk, mode, decoder) for chunk in chunks]
         if progress and plan.frames:

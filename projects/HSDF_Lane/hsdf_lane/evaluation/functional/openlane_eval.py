@@ -93,16 +93,22 @@ def _crop_to_sample_range(xyz: np.ndarray, lane_ids: np.ndarray, num_lanes: int,
             (x > protocol.x_range[0]) & (x < protocol.x_range[1]))
     counts = np.bincount(lane_ids[keep], minlength=num_lanes)
     long_enough = counts > 1
-    keep &= long_enough[lane_ids]
+    if (counts == 1).any():  # drop the single points left of some lanes
+        keep &= long_enough[lane_ids]
     kept_lanes = np.flatnonzero(long_enough)
     return xyz[:, keep], counts[kept_lanes], kept_lanes
 
 
-def _mean_abs_error(diff: np.ndarray, both_visible: np.ndarray) -> np.ndarray:
-    """Mean |diff| over both-visible samples per row, -1 where a row has none."""
-    count = both_visible.sum(axis=-1)
-    total = (diff * both_visible).sum(axis=-1)
-    return np.where(count > 0, total / np.maximum(count, 1), -1.0)
+def _mean_abs_errors(dx: np.ndarray, dz: np.ndarray,
+                     both_visible: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Mean |dx| and |dz| over the both-visible samples of each row (M, S'), -1 where a row
+    has none (the kit's sum(d * visible) / sum(visible))."""
+    count = np.count_nonzero(both_visible, axis=-1)
+    weight = both_visible.astype(np.float64)
+    denominator = np.maximum(count, 1)
+    return tuple(
+        np.where(count > 0, (diff * weight).sum(axis=-1) / denominator, -1.0)
+        for diff in (dx, dz))
 
 
 def _assign(cost: np.ndarray, num_gt: np.ndarray, num_pred: np.ndarray, pair_start: np.ndarray,
@@ -119,10 +125,11 @@ def _assign(cost: np.ndarray, num_gt: np.ndarray, num_pred: np.ndarray, pair_sta
     return pairs[cost[pairs] < match_cost]
 
 
-def _score_pairs(x: np.ndarray, z: np.ndarray, visible: np.ndarray, categories: np.ndarray,
-                 num_gt: np.ndarray, num_pred: np.ndarray, mode: str,
+def _score_pairs(x: np.ndarray, z: np.ndarray, visible: np.ndarray, row_visible: np.ndarray,
+                 categories: np.ndarray, num_gt: np.ndarray, num_pred: np.ndarray, mode: str,
                  protocol: OpenLaneProtocol) -> FrameBatchResult:
-    """Steps 6-8 for resampled lanes (R, S) ordered frame by frame, GT before predictions."""
+    """Steps 6-8 for resampled lanes (R, S) ordered frame by frame, GT before predictions;
+    ``row_visible`` (R,) is the number of visible samples of each."""
     num_frames = num_gt.shape[0]
     num_pairs = num_gt * num_pred
     pair_start = np.cumsum(num_pairs) - num_pairs
@@ -146,7 +153,6 @@ def _score_pairs(x: np.ndarray, z: np.ndarray, visible: np.ndarray, categories: 
                     protocol.dist_threshold * protocol.num_samples)
     frame = pair_frame[pairs]
     gt_row, pred_row = gt_row[pairs], pred_row[pairs]
-    row_visible = np.count_nonzero(visible, axis=-1)
     pair_match = num_match[pairs].astype(np.float64)
     recall_hit = pair_match / row_visible[gt_row] >= protocol.ratio_threshold
     precision_hit = pair_match / row_visible[pred_row] >= protocol.ratio_threshold
@@ -160,10 +166,10 @@ def _score_pairs(x: np.ndarray, z: np.ndarray, visible: np.ndarray, categories: 
     counts[:, 5] = np.bincount(frame, minlength=num_frames)
     close = protocol.close_index
     pair_vis, pair_dx, pair_dz = both_visible[pairs], dx[pairs], dz[pairs]
-    return FrameBatchResult(counts, _mean_abs_error(pair_dx[:, :close], pair_vis[:, :close]),
-                            _mean_abs_error(pair_dx[:, close:], pair_vis[:, close:]),
-                            _mean_abs_error(pair_dz[:, :close], pair_vis[:, :close]),
-                            _mean_abs_error(pair_dz[:, close:], pair_vis[:, close:]))
+    x_close, z_close = _mean_abs_errors(pair_dx[:, :close], pair_dz[:, :close],
+                                        pair_vis[:, :close])
+    x_far, z_far = _mean_abs_errors(pair_dx[:, close:], pair_dz[:, close:], pair_vis[:, close:])
+    return FrameBatchResult(counts, x_close, x_far, z_close, z_far)
 
 
 def _describe_lane(lane: int, lane_frame: np.ndarray, lane_is_gt: np.ndarray,
@@ -216,9 +222,10 @@ def _evaluate_batch(frames: Sequence[Tuple[LaneGroups, LaneGroups]], names: Sequ
             'remove the duplicate point')
     visible = ((x >= protocol.x_range[0]) & (x <= protocol.x_range[1]) &
                (y_samples >= y_min[:, None]) & (y_samples <= y_max[:, None]))
-    rows = np.flatnonzero(np.count_nonzero(visible, axis=1) > 1)
+    row_visible = np.count_nonzero(visible, axis=1)
+    rows = np.flatnonzero(row_visible > 1)
     lanes = lanes[rows]
-    x, z, visible = x[rows], z[rows], visible[rows]
+    x, z, visible, row_visible = x[rows], z[rows], visible[rows], row_visible[rows]
     num_gt = np.bincount(lane_frame[lanes[lane_is_gt[lanes]]], minlength=len(frames))
     num_pred = np.bincount(lane_frame[lanes[~lane_is_gt[lanes]]], minlength=len(frames))
     if mode == BEVLANEDET_MODE:
@@ -226,7 +233,8 @@ def _evaluate_batch(frames: Sequence[Tuple[LaneGroups, LaneGroups]], names: Sequ
         third = 1.0 / 3.0
         smoothed = padded[:, :-2] * third + padded[:, 1:-1] * third + padded[:, 2:] * third
         z = np.where(lane_is_gt[lanes][:, None], z, smoothed)
-    return _score_pairs(x, z, visible, categories[lanes], num_gt, num_pred, mode, protocol)
+    return _score_pairs(x, z, visible, row_visible, categories[lanes], num_gt, num_pred, mode,
+                        protocol)
 
 
 def evaluate_frame_batch(frames: Sequence[Tuple[LaneGroups, LaneGroups]],

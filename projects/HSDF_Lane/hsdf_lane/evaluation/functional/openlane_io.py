@@ -8,6 +8,12 @@ the extension-free form used to join lists, GT, predictions and data samples.
 Prediction JSON (the official format): ``{"file_path": ..., "lane_lines": [{"xyz": [[x, y, z],
 ...], "category": int}, ...]}`` with ``xyz`` as [n, 3] ground-frame rows (x right, y forward,
 z up) in increasing y.
+
+:func:`read_gt_groups` / :func:`read_pred_groups` return the lanes back to back
+(:class:`LaneGroups`, what the evaluation core works on); :func:`load_gt_frame` /
+:func:`load_pred_frame` the same as per-lane lists. Well-formed prediction files are decoded
+by a typed ``msgspec`` decoder, anything else by ``json`` and :func:`parse_pred_frame`,
+whose messages name the file, lane and field that is wrong.
 """
 import json
 import os
@@ -20,8 +26,8 @@ import numpy as np
 
 from ...structures.camera_frames import (OPENCV_TO_WAYMO_CAM, R_GC, R_VG,
                                          openlane_opencv_cam_to_ground)
-from .openlane_protocol import LaneGroups, OpenLaneInputError
 from .openlane_gt_reader import read_openlane_gt
+from .openlane_protocol import LaneGroups, OpenLaneInputError
 
 
 class OpenLaneFrame(NamedTuple):

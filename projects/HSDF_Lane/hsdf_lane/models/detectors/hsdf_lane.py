@@ -131,7 +131,8 @@ class HSDFLane(BaseModel):
         heatmap = self.heatmap_head(geometry['features'])
         bev_pos = self.lspe(heatmap, geometry['height'])
         bev_feat = self.transformer(list(feats), geometry['height'], bev_pos, intrinsic,
-                                    ground2cam, self.input_size)
+                                    ground2cam, self.input_size,
+                                    hsdf_feat=geometry['features'])
         outputs = dict(self.lane_head(bev_feat))
         outputs.update(height=geometry['height'], heatmap=heatmap, view_transform=geometry)
         if with_aux and self.aux_head_2d is not None:

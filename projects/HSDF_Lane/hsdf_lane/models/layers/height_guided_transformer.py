@@ -12,6 +12,8 @@ from ...registry import MODELS
 from ...structures.bev_grid import BEVGrid
 from ..utils.projection import CONVENTIONS, project_to_feature
 
+QUERY_CONTENTS = ('embedding', 'embedding+hsdf')
+
 
 @MODELS.register_module()
 class HeightGuidedTransformer(BaseModule):
@@ -39,6 +41,10 @@ class HeightGuidedTransformer(BaseModule):
         projection_convention (str): ``'paper'`` (align_corners=False, consistent with mmcv's
             deformable attention) or ``'official'`` (``u / (W_f - 1)``, the released
             checkpoints). Defaults to ``'paper'``.
+        query_content (str): ``'embedding'`` (official code: the learned embedding is the only
+            query content) or ``'embedding+hsdf'`` (paper Fig. 2: the rendered HSDF feature,
+            enhanced by LSPE, feeds the queries; it is added to the learned embedding, so the
+            parameters are the same). Defaults to ``'embedding'``.
         init_cfg (dict, optional): mmengine init config. Defaults to None.
     """
 
@@ -48,8 +54,13 @@ class HeightGuidedTransformer(BaseModule):
                  num_layers: int,
                  layer_cfg: Mapping,
                  projection_convention: str = 'paper',
+                 query_content: str = 'embedding',
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
+        if query_content not in QUERY_CONTENTS:
+            raise ValueError(f'HeightGuidedTransformer: query_content must be one of '
+                             f'{QUERY_CONTENTS}, got {query_content!r}')
+        self.query_content = query_content
         if projection_convention not in CONVENTIONS:
             raise ValueError(f'HeightGuidedTransformer: projection_convention must be one of '
                              f'{CONVENTIONS}, got {projection_convention!r}')
@@ -81,8 +92,14 @@ class HeightGuidedTransformer(BaseModule):
                              bev_reference.reshape(1, -1, 1, 2),
                              persistent=False)
 
-    def forward(self, img_feats: Sequence[Tensor], height: Tensor, bev_pos: Tensor,
-                intrinsic: Tensor, ground2cam: Tensor, input_size: Sequence[int]) -> Tensor:
+    def forward(self,
+                img_feats: Sequence[Tensor],
+                height: Tensor,
+                bev_pos: Tensor,
+                intrinsic: Tensor,
+                ground2cam: Tensor,
+                input_size: Sequence[int],
+                hsdf_feat: Optional[Tensor] = None) -> Tensor:
         """Lift the image features to the BEV grid.
 
         Args:
@@ -93,6 +110,8 @@ class HeightGuidedTransformer(BaseModule):
             intrinsic (Tensor): (B, 3, 3) K of the network input image.
             ground2cam (Tensor): (B, 4, 4) ground -> OpenCV camera.
             input_size (Sequence[int]): (H_in, W_in) of the network input.
+            hsdf_feat (Tensor, optional): (B, C, H, W) rendered HSDF feature, required when
+                ``query_content='embedding+hsdf'``.
 
         Returns:
             Tensor: (B, C, H, W) BEV feature.
@@ -107,6 +126,14 @@ class HeightGuidedTransformer(BaseModule):
         bev_spatial_shapes = torch.tensor([[num_rows, num_cols]], dtype=torch.long, device=device)
         bev_level_start_index = torch.zeros(1, dtype=torch.long, device=device)
         query = self.query_embedding.weight.unsqueeze(0).expand(batch_size, -1, -1)
+        if self.query_content == 'embedding+hsdf':
+            expected = (batch_size, self.embed_dims, num_rows, num_cols)
+            if hsdf_feat is None or tuple(hsdf_feat.shape) != expected:
+                shape = None if hsdf_feat is None else tuple(hsdf_feat.shape)
+                raise ValueError(f'HeightGuidedTransformer.forward: query_content='
+                                 f'"embedding+hsdf" needs hsdf_feat of shape {expected}, '
+                                 f'got {shape}')
+            query = query + hsdf_feat.flatten(2).transpose(1, 2)
         for layer in self.layers:
             query = layer(query=query,
                           query_pos=bev_pos,

@@ -1,0 +1,113 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""tools/train.py, tools/test.py and tools/dist_train.sh on a tiny synthetic set (CPU).
+
+* test.py on a training run's checkpoint reproduces the metrics that run printed;
+* a run stopped after its first epoch and restarted with --resume ends with the metrics of an
+  uninterrupted run (deterministic mode);
+* a 2-process gloo run (dist_train.sh) trains, and its distributed evaluation equals a
+  1-process evaluation of its checkpoint.
+
+The height-map MAE is compared besides F1: it depends on every weight, so equal values mean
+equal models, also when the tiny model finds few lanes. Values agree to float noise (different
+batch splits change the last bits of the convolutions).
+"""
+import glob
+import json
+import os
+import os.path as osp
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+CONFIG = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
+KEYS = ('openlane/F1', 'openlane/recall', 'openlane/precision', 'openlane/x_error_close',
+        'height_map/MAE', 'height_map/RMSE')
+
+
+@pytest.fixture(scope='module')
+def data_root(tmp_path_factory):
+    root = str(tmp_path_factory.mktemp('synthetic'))
+    generate_synthetic_openlane(root, 4, 2, seed=2, image_size=(320, 224), progress=False)
+    return root
+
+
+def _options(data_root, max_epochs=2):
+    return [
+        f'train_dataloader.dataset.data_root={data_root}',
+        f'val_dataloader.dataset.data_root={data_root}',
+        f'test_dataloader.dataset.data_root={data_root}',
+        f'val_evaluator.0.data_root={data_root}', f'test_evaluator.0.data_root={data_root}',
+        'train_dataloader.batch_size=2', 'train_dataloader.num_workers=0',
+        'train_dataloader.persistent_workers=False', 'val_dataloader.num_workers=0',
+        'val_dataloader.persistent_workers=False', 'test_dataloader.num_workers=0',
+        'test_dataloader.persistent_workers=False', f'train_cfg.max_epochs={max_epochs}',
+        'default_hooks.checkpoint.interval=1', 'randomness.deterministic=True',
+        'env_cfg.dist_cfg.backend=gloo'
+    ]
+
+
+def _run(args, **env):
+    environment = dict(os.environ, PYTHONPATH=str(REPO_ROOT), OMP_NUM_THREADS='1',
+                       CUDA_VISIBLE_DEVICES='', **env)
+    proc = subprocess.run(args, cwd=REPO_ROOT, env=environment, capture_output=True, text=True,
+                          timeout=900)
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
+    return proc
+
+
+def _last_metrics(work_dir):
+    """The last logged record holding evaluation metrics (val or test) in the work dir."""
+    files = sorted(glob.glob(osp.join(work_dir, '*', 'vis_data', 'scalars.json')) +
+                   glob.glob(osp.join(work_dir, '*', '*.json')), key=osp.getmtime)
+    records = []
+    for path in files:
+        with open(path) as handle:
+            records += [json.loads(line) for line in handle if 'openlane/F1' in line]
+    assert records, f'no metrics logged under {work_dir}'
+    return {key: records[-1][key] for key in KEYS}
+
+
+def _assert_same(actual, expected, tol=1e-6):
+    """Equal metrics up to float noise of different batch splits (NaN equals NaN)."""
+    assert actual.keys() == expected.keys()
+    for key in expected:
+        assert actual[key] == pytest.approx(expected[key], abs=tol, nan_ok=True), key
+
+
+def _train(work_dir, data_root, *extra, max_epochs=2):
+    return _run([sys.executable, 'tools/train.py', CONFIG, '--work-dir', str(work_dir),
+                 *extra, '--cfg-options', *_options(data_root, max_epochs)])
+
+
+def _test(work_dir, checkpoint, data_root):
+    _run([sys.executable, 'tools/test.py', CONFIG, str(checkpoint), '--work-dir', str(work_dir),
+          '--cfg-options', *_options(data_root)])
+    return _last_metrics(str(work_dir))
+
+
+def test_test_tool_reproduces_training_metrics_and_resume_matches(tmp_path, data_root):
+    straight = tmp_path / 'straight'
+    _train(straight, data_root)
+    trained = _last_metrics(str(straight))
+    _assert_same(_test(tmp_path / 'test', straight / 'epoch_2.pth', data_root), trained)
+
+    resumed = tmp_path / 'resumed'
+    _train(resumed, data_root, max_epochs=1)
+    assert (resumed / 'epoch_1.pth').is_file() and not (resumed / 'epoch_2.pth').exists()
+    _train(resumed, data_root, '--resume')
+    _assert_same(_last_metrics(str(resumed)), trained)
+
+
+def test_two_process_gloo_training_and_evaluation(tmp_path, data_root):
+    work_dir = tmp_path / 'dist'
+    _run(['bash', 'tools/dist_train.sh', CONFIG, '2', '--work-dir', str(work_dir),
+          '--cfg-options', *_options(data_root)],
+         PORT='29531', PYTHON=sys.executable)
+    distributed = _last_metrics(str(work_dir))
+    single = _test(tmp_path / 'single', work_dir / 'epoch_2.pth', data_root)
+    _assert_same(distributed, single)
