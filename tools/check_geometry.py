@@ -21,6 +21,7 @@ from mmengine.registry import init_default_scope
 from projects.HSDF_Lane.hsdf_lane.models.view_transforms.hsdf_view_transform import \
     oracle_hsdf
 from projects.HSDF_Lane.hsdf_lane.registry import MODELS
+from projects.HSDF_Lane.hsdf_lane.testing import forward_camera
 
 
 def parse_args() -> argparse.Namespace:
@@ -52,21 +53,6 @@ def analytic_surfaces(lateral: torch.Tensor, forward: torch.Tensor) -> dict:
         'dip + camber': -1.2 * torch.exp(-((forward - 45.0) / 15.0)**2) + 0.02 * lateral.abs(),
         'S-profile': 0.9 * torch.sin(forward / 16.0) * (forward / 103.0) + 0.01 * lateral,
     }
-
-
-def forward_camera(batch: int, input_size, height: float = 2.1, pitch_deg: float = 1.0):
-    """A Waymo-like front camera (height 2.1 m, slight downward pitch)."""
-    pitch = math.radians(pitch_deg)
-    level = torch.tensor([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # ground -> OpenCV axes
-    tilt = torch.tensor([[1.0, 0, 0], [0, math.cos(pitch), -math.sin(pitch)],
-                         [0, math.sin(pitch), math.cos(pitch)]])
-    ground2cam = torch.eye(4)
-    ground2cam[:3, :3] = tilt @ level
-    ground2cam[:3, 3] = tilt @ torch.tensor([0.0, height, 0.0])
-    in_h, in_w = input_size
-    focal = 1.05 * in_w
-    intrinsic = torch.tensor([[focal, 0, in_w / 2], [0, focal, in_h / 2], [0, 0, 1.0]])
-    return intrinsic.expand(batch, 3, 3).clone(), ground2cam.expand(batch, 4, 4).clone()
 
 
 def main() -> None:
@@ -103,7 +89,8 @@ def main() -> None:
         in_h, in_w = sampler.input_size
         feat = torch.randn(1, view_transform.field.in_channels, math.ceil(in_h / 16),
                            math.ceil(in_w / 16))
-        intrinsic, ground2cam = forward_camera(1, sampler.input_size)
+        intrinsic, ground2cam = (torch.as_tensor(m, dtype=torch.float32)[None]
+                                 for m in forward_camera(sampler.input_size))
         start = time.perf_counter()
         outputs = view_transform(feat, intrinsic, ground2cam)
         seconds = time.perf_counter() - start
