@@ -43,7 +43,10 @@ FRAME_COUNT_KEYS = dict(recall_tp='r_lane',
 def fixture_root(tmp_path_factory):
     archive = FIXTURE_DIR / 'openlane_eval_public.tar.gz'
     if not archive.is_file():
-        pytest.skip(f'shared OpenLane evaluation fixture not found at {archive}')
+        message = f'shared OpenLane evaluation fixture not found at {archive}'
+        if os.environ.get('CI'):  # CI always has shared/ beside the clone: never skip there
+            pytest.fail(message)
+        pytest.skip(message)
     target = tmp_path_factory.mktemp('openlane_eval')
     with tarfile.open(archive) as tar:
         tar.extractall(target, **({'filter': 'data'} if hasattr(tarfile, 'data_filter') else {}))
