@@ -156,4 +156,9 @@ def main(argv=None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    exit_code = main()
+    # Everything is written and closed: skip the interpreter's teardown of NumPy, OR-Tools
+    # and co. (~25 ms, a tenth of a 200-frame run).
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(exit_code)

@@ -68,12 +68,18 @@ def test_a_short_prefix_guess_is_decoded_again():
 
 
 def test_full_precision_numbers_are_correctly_rounded():
-    # json writes the shortest repr that round-trips (up to 17 digits, also exponents).
-    gt = make_gt([[1] * 50], np.random.default_rng(2))
-    values = np.random.default_rng(3).normal(0, 40, (3, 50)) * np.logspace(-8, 3, 50)
+    # json writes the shortest repr that round-trips (up to 17 digits, also exponents); the
+    # doubles come from random bit patterns, so they span the whole range.
+    rng = np.random.default_rng(3)
+    values = rng.integers(0, 2**63, (3, 3000), dtype=np.uint64).view(np.float64)
+    values = np.where(np.isfinite(values), values, 1.5)
+    values[:, :50] = rng.normal(0, 40, (3, 50)) * np.logspace(-8, 3, 50)
+    gt = make_gt([[1] * 3000], rng)
     gt['lane_lines'][0]['xyz'] = values.tolist()
-    fast = openlane_gt_reader._decode_fast(json.dumps(gt).encode())
+    content = json.dumps(gt).encode()
+    fast = openlane_gt_reader._decode_fast(content)
     assert np.array_equal(fast.xyz.view(np.uint64), values.view(np.uint64))
+    assert_same(fast, read_openlane_gt(content, 'd.json', 'stdlib'))
 
 
 @pytest.mark.parametrize(

@@ -16,12 +16,9 @@ solver returns it (likewise per prediction column when ``G > P``). This test run
 frames of a batch at once (:func:`assign_lanes_in_frames`); the frames that fail it (ties,
 shared partners) go to OR-Tools, which is imported on first use (about 50 ms).
 """
-import logging
 from typing import Optional, Tuple
 
 import numpy as np
-
-logger = logging.getLogger(__name__)
 
 #: The shortcut is only taken for costs in [0, 2**31): far below the range where OR-Tools
 #: answers BAD_COST_RANGE (measured: 2**55 is solved, 2**62 is not), so for those the solver
@@ -58,7 +55,9 @@ def _solve_min_cost_flow(cost: np.ndarray) -> Tuple[np.ndarray, np.ndarray, bool
     solver.set_nodes_supplies(np.arange(sink + 1, dtype=np.int32), supplies)
     status = solver.solve()
     if status != solver.OPTIMAL:
-        logger.warning(
+        import logging  # only on this path (the evaluation CLI never imports it otherwise)
+
+        logging.getLogger(__name__).warning(
             'min-cost lane assignment: OR-Tools returned status %s for a %dx%d cost '
             'matrix; no lanes are matched in this frame', status, num_gt, num_pred)
         return empty, empty, False

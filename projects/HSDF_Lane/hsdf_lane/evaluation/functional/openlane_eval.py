@@ -66,16 +66,16 @@ def _select_points(xyz: np.ndarray, lane_ids: np.ndarray, visibility: np.ndarray
     have visibility 1."""
     if mode == OFFICIAL_MODE:
         keep = visibility > 0
-        return (xyz, lane_ids) if keep.all() else (xyz[:, keep], lane_ids[keep])
+        return (xyz, lane_ids) if keep.all() else (np.compress(keep, xyz, axis=1), lane_ids[keep])
     keep = visibility == 1.0
-    xyz, lane_ids = xyz[:, keep], lane_ids[keep]
+    xyz, lane_ids = np.compress(keep, xyz, axis=1), lane_ids[keep]
     if xyz.shape[1] == 0:
         return xyz, lane_ids
     counts, first, last = _first_last(lane_ids, lane_is_gt.shape[0])
     length_sq = np.sum(np.square(xyz[:, last] - xyz[:, first]), axis=0)
     too_short = lane_is_gt & (counts > 0) & (length_sq <= protocol.bevlanedet_min_gt_length**2)
     keep = ~too_short[lane_ids]
-    return xyz[:, keep], lane_ids[keep]
+    return np.compress(keep, xyz, axis=1), lane_ids[keep]
 
 
 def _crop_to_sample_range(xyz: np.ndarray, lane_ids: np.ndarray, num_lanes: int,
@@ -89,14 +89,18 @@ def _crop_to_sample_range(xyz: np.ndarray, lane_ids: np.ndarray, num_lanes: int,
     counts, first, last = _first_last(lane_ids, num_lanes)
     x, y = xyz[0], xyz[1]
     overlap = (counts > 0) & (y[first] < y_samples[-1]) & (y[last] > y_samples[0])
-    keep = (overlap[lane_ids] & (y > protocol.prune_y_range[0]) & (y < protocol.prune_y_range[1]) &
-            (x > protocol.x_range[0]) & (x < protocol.x_range[1]))
+    low, high = protocol.x_range
+    inside_x = np.abs(x) < high if low == -high else (x > low) & (x < high)
+    keep = inside_x & (y > protocol.prune_y_range[0]) & (y < protocol.prune_y_range[1])
+    for lane in np.flatnonzero(~overlap & (counts > 0)).tolist():  # few lanes fail the test
+        keep[first[lane]:last[lane] + 1] = False
     counts = np.bincount(lane_ids[keep], minlength=num_lanes)
     long_enough = counts > 1
     if (counts == 1).any():  # drop the single points left of some lanes
         keep &= long_enough[lane_ids]
     kept_lanes = np.flatnonzero(long_enough)
-    return xyz[:, keep], counts[kept_lanes], kept_lanes
+    # np.compress along axis 1 is several times faster than xyz[:, keep].
+    return (xyz if keep.all() else np.compress(keep, xyz, axis=1)), counts[kept_lanes], kept_lanes
 
 
 def _mean_abs_errors(dx: np.ndarray, dz: np.ndarray,
@@ -107,8 +111,7 @@ def _mean_abs_errors(dx: np.ndarray, dz: np.ndarray,
     weight = both_visible.astype(np.float64)
     denominator = np.maximum(count, 1)
     return tuple(
-        np.where(count > 0, (diff * weight).sum(axis=-1) / denominator, -1.0)
-        for diff in (dx, dz))
+        np.where(count > 0, (diff * weight).sum(axis=-1) / denominator, -1.0) for diff in (dx, dz))
 
 
 def _assign(cost: np.ndarray, num_gt: np.ndarray, num_pred: np.ndarray, pair_start: np.ndarray,
@@ -139,8 +142,8 @@ def _score_pairs(x: np.ndarray, z: np.ndarray, visible: np.ndarray, row_visible:
     columns = num_pred[pair_frame]
     gt_row = row_start[pair_frame] + in_frame // np.maximum(columns, 1)
     pred_row = row_start[pair_frame] + num_gt[pair_frame] + in_frame % np.maximum(columns, 1)
-    dx = np.abs(x[gt_row] - x[pred_row])
-    dz = np.abs(z[gt_row] - z[pred_row])
+    dx = x[gt_row] - x[pred_row]  # signed: squared here, |dx| only for the matches below
+    dz = z[gt_row] - z[pred_row]
     gt_vis, pred_vis = visible[gt_row], visible[pred_row]
     both_visible = gt_vis & pred_vis
     dist = np.sqrt(dx**2 + dz**2)
@@ -165,9 +168,8 @@ def _score_pairs(x: np.ndarray, z: np.ndarray, visible: np.ndarray, row_visible:
     counts[:, 3], counts[:, 4] = num_gt, num_pred
     counts[:, 5] = np.bincount(frame, minlength=num_frames)
     close = protocol.close_index
-    pair_vis, pair_dx, pair_dz = both_visible[pairs], dx[pairs], dz[pairs]
-    x_close, z_close = _mean_abs_errors(pair_dx[:, :close], pair_dz[:, :close],
-                                        pair_vis[:, :close])
+    pair_vis, pair_dx, pair_dz = both_visible[pairs], np.abs(dx[pairs]), np.abs(dz[pairs])
+    x_close, z_close = _mean_abs_errors(pair_dx[:, :close], pair_dz[:, :close], pair_vis[:, :close])
     x_far, z_far = _mean_abs_errors(pair_dx[:, close:], pair_dz[:, close:], pair_vis[:, close:])
     return FrameBatchResult(counts, x_close, x_far, z_close, z_far)
 

@@ -13,15 +13,17 @@ decoders return the same arrays bit for bit:
   ``visibility`` arrays are located with byte searches and cut out; the small remainder is
   decoded and type-checked by ``msgspec``; visibility rows written as ``1.0`` / ``0.0`` are
   read straight from the bytes (others by ``msgspec``); and of every ``xyz`` row only the
-  tokens up to the last visible point are decoded, by ``msgspec`` (correctly rounded floats,
-  like ``json``). The bracket and comma layout of every array is checked, and anything
-  unusual (escapes, nested values, a row shorter than its visibility, a type error ...)
-  falls back to ``'stdlib'``, so errors are those of the validating path. Not parsed: the
-  ``uv`` numbers and the ``xyz`` tokens after the last visible point of a row (use
-  ``'stdlib'`` to validate those too).
+  tokens up to the last visible point are decoded, by ``orjson``, which parses plain number
+  lists ~20 % faster than ``msgspec`` (both round floats correctly, like ``json``: checked
+  bit for bit on 3e5 tokens, halfway cases included). The bracket and comma layout of every
+  array is checked, and anything unusual (escapes, nested values, a row shorter than its
+  visibility, a value that is not a number ...) falls back to ``'stdlib'``, so errors are
+  those of the validating path. Not parsed: the ``uv`` numbers and the ``xyz`` tokens after
+  the last visible point of a row, so a row longer than its visibility is only caught there
+  when its last point is visible (use ``'stdlib'`` to validate everything).
 
-Measured per OpenLane-sized frame (290 KB, 4-6 lanes, 2-core machine): ``'fast'`` 0.3 ms
-(0.1 ms of it in ``msgspec``, for ~4.5k numbers); a ``msgspec`` decode into a typed struct of
+Measured per OpenLane-sized frame (290 KB, 4-6 lanes, 2-core machine): ``'fast'`` 0.25 ms
+(0.08 ms of it in ``orjson``, for ~4.6k numbers); a ``msgspec`` decode into a typed struct of
 every ``xyz`` / ``visibility`` value 0.54 ms, plus 0.54 ms to make NumPy arrays of them;
 ``json.loads`` alone 1.8 ms.
 """
@@ -31,6 +33,7 @@ import struct
 from typing import Dict, List, NamedTuple, Optional, Tuple
 
 import msgspec
+import orjson
 import numpy as np
 
 from .openlane_protocol import OpenLaneInputError
@@ -41,7 +44,6 @@ _PLACEHOLDER = '\u0000'
 _ARRAY_KEY = re.compile(rb'"(xyz|visibility|uv)"[ \t\n\r]*:[ \t\n\r]*\[')
 _FIRST_ROW = re.compile(rb'[ \t\n\r]*[\[\]]')
 _AFTER_ROW = re.compile(rb'[ \t\n\r]*(?:\]|,[ \t\n\r]*\[)')
-_ROWS_DECODER = msgspec.json.Decoder(List[List[float]])
 _ROW_DECODER = msgspec.json.Decoder(List[float])
 _OPEN_BRACKET = ord('[')
 _DIGIT_ONE = ord('1')
@@ -95,17 +97,29 @@ def _array_rows(data: bytes, start: int, depth: int) -> Tuple[List[Tuple[int, in
         if close < 0:
             raise _NotFastPath('unterminated array')
         return [(start, close)], close + 1
-    token = _FIRST_ROW.match(data, start + 1)
-    if token is None:
-        raise _NotFastPath('unexpected array layout')
-    rows, pos = [], token.end() - 1
-    while data[pos] == _OPEN_BRACKET:
-        close = data.find(b']', pos + 1)
-        token = _AFTER_ROW.match(data, close + 1) if close >= 0 else None
+    if data[start + 1] == _OPEN_BRACKET:  # json.dumps layouts, checked without regular expressions
+        pos = start + 1
+    else:
+        token = _FIRST_ROW.match(data, start + 1)
         if token is None:
             raise _NotFastPath('unexpected array layout')
-        rows.append((pos, close))
         pos = token.end() - 1
+    rows = []
+    while data[pos] == _OPEN_BRACKET:
+        close = data.find(b']', pos + 1)
+        if close < 0:
+            raise _NotFastPath('unterminated array')
+        rows.append((pos, close))
+        after = data[close + 1:close + 4]
+        if after[:2] == b',[':
+            pos = close + 2
+        elif after == b', [':
+            pos = close + 3
+        else:
+            token = _AFTER_ROW.match(data, close + 1)
+            if token is None:
+                raise _NotFastPath('unexpected array layout')
+            pos = token.end() - 1
     return rows, pos + 1
 
 
@@ -228,10 +242,12 @@ def _prefix_end(data: bytes, row: Tuple[int, int], count: int, size: int) -> int
     return comma if comma >= 0 else close
 
 
-def _decode_rows(data: bytes, spans: List[Tuple[int, int]]) -> List[List[float]]:
+def _decode_rows(data: bytes, spans: List[Tuple[int, int]]) -> List[list]:
+    """The number lists in the byte spans, decoded by ``orjson`` (untyped: whatever is not a
+    number fails later, when the values are packed into doubles)."""
     try:
-        return _ROWS_DECODER.decode(b'[[' + b'],['.join([data[a:b] for a, b in spans]) + b']]')
-    except msgspec.DecodeError as err:
+        return orjson.loads(b'[[' + b'],['.join([data[a:b] for a, b in spans]) + b']]')
+    except orjson.JSONDecodeError as err:
         raise _NotFastPath(str(err)) from None
 
 
@@ -272,11 +288,13 @@ def _read_visible_xyz(data: bytes, xyz_rows: List[List[Tuple[int, int]]],
         for axis in range(3):
             for lane, (start, end) in enumerate(ranges):
                 flat += prefixes[3 * lane + axis][start:end]
-        # struct packs Python floats into doubles faster than np.array / array.array.
+        # struct packs Python numbers into doubles faster than np.array / array.array (and,
+        # like np.array, takes true / false as 1 / 0 and rejects anything else).
         return np.frombuffer(struct.pack(f'{len(flat)}d', *flat)).reshape(3, -1)
     parts, lane_start, values = [np.zeros((3, 0))], 0, visibility.all_values()
     for lane, (size, end) in enumerate(zip(visibility.sizes, visibility.stop)):
-        block = np.array([prefixes[3 * lane + axis][:end] for axis in range(3)]).reshape(3, end)
+        block = np.array([prefixes[3 * lane + axis][:end] for axis in range(3)],
+                         dtype=np.float64).reshape(3, end)
         parts.append(block[:, np.flatnonzero(values[lane_start:lane_start + end] > 0)])
         lane_start += size
     return np.concatenate(parts, axis=1)
@@ -334,7 +352,7 @@ def _decode_stdlib(data: bytes, source: str) -> OpenLaneGTRecord:
             points = np.asarray(lane['xyz'], dtype=np.float64)
         except KeyError as err:
             raise OpenLaneInputError(f'{source}: lane_lines[{idx}] has no field {err}') from None
-        except (TypeError, ValueError) as err:
+        except (TypeError, ValueError, OverflowError) as err:
             raise OpenLaneInputError(f'{source}: lane_lines[{idx}] xyz/visibility is not a '
                                      f'number array: {err}') from None
         if vis.ndim != 1 or points.shape != (3, vis.shape[0]):
@@ -373,6 +391,6 @@ def read_openlane_gt(data: bytes, source: str, decoder: str = 'fast') -> OpenLan
     if decoder == 'fast':
         try:
             return _decode_fast(data)
-        except (_NotFastPath, ValueError, IndexError):
+        except (_NotFastPath, ValueError, TypeError, IndexError, OverflowError, struct.error):
             pass
     return _decode_stdlib(data, source)
