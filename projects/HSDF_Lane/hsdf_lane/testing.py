@@ -116,7 +116,7 @@ def create_lane_inputs(bev_grid: dict, input_size: Sequence[int], batch_size: in
             points.append(np.stack((np.full(20, x_lane), ys, 0.04 * ys), 1).astype(np.float32))
             visibility.append(np.ones(20, dtype=np.float32))
         heatmap = seg.clone()
-        x, y = grid.cell_centers()
+        _, y = grid.cell_centers()
         height = torch.from_numpy(0.04 * y).float()[None]
         sample = LaneDataSample(metainfo=dict(
             intrinsic=intrinsic, ground2cam=ground2cam, img_shape=tuple(input_size),
