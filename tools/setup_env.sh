@@ -128,7 +128,11 @@ step "test tools"
 "${PIPC[@]}" -r "${REPO_ROOT}/requirements/tests.txt"
 
 step "the HSDF-Lane plugin (editable)"
-"${PIPC[@]}" --no-deps --no-build-isolation -e "${REPO_ROOT}"
+# compat mode: a plain path entry in a .pth file. The default (strict finder) mode installs an
+# import hook that loads pathlib, urllib and re at *every* interpreter start (~9 ms, which is
+# 7 % of a 200-frame tools/eval_openlane.py run).
+"${PIPC[@]}" --no-deps --no-build-isolation -e "${REPO_ROOT}" \
+  --config-settings editable_mode=compat
 
 step "verify"
 "$PY" - <<'PYEOF'

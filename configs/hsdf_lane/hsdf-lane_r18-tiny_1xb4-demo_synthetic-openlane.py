@@ -2,8 +2,13 @@
 # OpenLane-format set in minutes on 2 cores. Same architecture and losses as the paper model,
 # scaled down: ResNet-18 (half width) to layer2 (stride 8, 64 channels), a 288 x 192 input, a
 # small HSDF MLP, one transformer layer, a half-width BEV head without the official x2 upsample,
-# a 48 x 72 2D auxiliary head, and a 1.0 m BEV grid over the paper's window (100 x 24 cells);
-# the 0.5 m height maps on disk are block-averaged onto it by LoadLaneHeightMap.
+# a 48 x 72 2D auxiliary head that upsamples once (not twice and back down), and a 1.0 m BEV
+# grid over the paper's window (100 x 24 cells); the 0.5 m height maps on disk are
+# block-averaged onto it by LoadLaneHeightMap.
+# Short-schedule choices (5 epochs, ~1000 iterations): no dropout, no photometric augmentation
+# (the generator already varies weather, lighting and shadows), BEV embedding loss weight 2
+# (official 1), and post-processing thresholds chosen on 100 *training* frames (logit >= 1.0,
+# clusters of >= 12 cells; the validation split was not used to choose them).
 _base_ = [
     '../_base_/datasets/synthetic-openlane.py', '../_base_/models/hsdf-lane_r50.py',
     '../_base_/schedules/adamw-cosine_24e.py', '../_base_/default_runtime.py'
@@ -24,16 +29,17 @@ model = dict(
     heatmap_head=dict(in_channels=channels, feat_channels=32),
     lspe=dict(embed_dims=channels),
     transformer=dict(embed_dims=channels, num_layers=1,
-                     layer_cfg=dict(feedforward_channels=2 * channels)),
-    lane_head=dict(in_channels=channels, upsample_first=False, channels=(32, 64)),
-    aux_head_2d=dict(in_channels=channels, output_size=image_target_size),
-    post_processor=dict(min_cluster_size=6))
+                     layer_cfg=dict(feedforward_channels=2 * channels, attn_dropout=0.0)),
+    lane_head=dict(in_channels=channels, upsample_first=False, channels=(32, 64), dropout=0.0,
+                   loss_embedding=dict(loss_weight=2.0)),
+    aux_head_2d=dict(in_channels=channels, output_size=image_target_size,
+                     upsample_scales=(2.0, 1.0), dropout=0.0),
+    post_processor=dict(seg_threshold=1.0, min_cluster_size=12))
 
 train_pipeline = [
     dict(type='LoadLaneImageFromFile'),
     dict(type='LoadLaneHeightMap', bev_grid=bev_grid, file_bev_grid=file_bev_grid),
     dict(type='LaneResize', size=input_size),
-    dict(type='LanePhotoMetricAug'),
     dict(type='GenerateBEVLaneTargets', bev_grid=bev_grid, heatmap_sigma=1.0, heatmap_radius=3,
          min_lane_length=3.0),
     dict(type='GenerateImageLaneTargets', output_size=image_target_size, thickness=2),
@@ -57,7 +63,7 @@ val_evaluator = [
 ]
 test_evaluator = val_evaluator
 
-max_epochs = 4
+max_epochs = 5
 optim_wrapper = dict(optimizer=dict(lr=2e-3))
 param_scheduler = [
     dict(type='LinearLR', start_factor=1e-2, by_epoch=False, begin=0, end=100),

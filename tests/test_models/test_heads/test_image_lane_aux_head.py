@@ -51,3 +51,29 @@ def test_loss_weights_and_gradients():
     assert torch.isfinite(feat.grad).all() and feat.grad.abs().sum() > 0
     with pytest.raises(ValueError, match='seg'):
         head.loss(outputs, dict(instance=instance))
+
+
+def _record_shape(seen: dict, name: str):
+    """A forward hook storing the output's spatial size (it returns None: output unchanged)."""
+
+    def hook(module, args, output):
+        seen[name] = tuple(output.shape[-2:])
+
+    return hook
+
+
+def test_upsample_scales_set_the_block_resolutions():
+    head = ImageLaneAuxHead(8, output_size=(12, 16), upsample_scales=(2.0, 1.0)).eval()
+    seen = {}
+    head.reduce_block.register_forward_hook(_record_shape(seen, 'reduce'))
+    head.refine_block.register_forward_hook(_record_shape(seen, 'refine'))
+    outputs = head(torch.randn(1, 8, 6, 8))
+    assert seen == {'reduce': (12, 16), 'refine': (12, 16)}
+    assert tuple(outputs['seg'].shape) == (1, 1, 12, 16)
+    official = ImageLaneAuxHead(8, output_size=(12, 16)).eval()
+    seen.clear()
+    official.reduce_block.register_forward_hook(_record_shape(seen, 'reduce'))
+    official(torch.randn(1, 8, 6, 8))
+    assert seen == {'reduce': (24, 32)}
+    with pytest.raises(ValueError, match='upsample_scales'):
+        ImageLaneAuxHead(8, upsample_scales=(2.0, 0.5))

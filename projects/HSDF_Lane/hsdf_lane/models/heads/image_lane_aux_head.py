@@ -31,6 +31,11 @@ class ImageLaneAuxHead(BaseModule):
         output_size (tuple[int, int]): (height, width) of the predicted maps; it must equal the
             size of the 2D targets. Defaults to (144, 256), the official OpenLane value.
         embedding_channels (int): embedding dimension. Defaults to 2 (official).
+        upsample_scales (tuple[float, float]): nearest upsampling factors before the first and
+            the second residual block. Defaults to (2.0, 2.0), the official head. A scale of 1
+            skips that upsampling; a small model whose feature is already near ``output_size``
+            uses e.g. (2.0, 1.0) so the 128-channel block does not run at 4x the output
+            resolution only to be resized down (the CPU demo: 0.13 s of a 0.29 s forward).
         dropout (float): Dropout2d probability in the residual blocks. Defaults to 0.2.
         norm_cfg (dict, optional): norm layer config; None means BN.
         loss_seg (dict, optional): segmentation loss config, called as
@@ -47,6 +52,7 @@ class ImageLaneAuxHead(BaseModule):
                  in_channels: int,
                  output_size: Sequence[int] = (144, 256),
                  embedding_channels: int = 2,
+                 upsample_scales: Sequence[float] = (2.0, 2.0),
                  dropout: float = 0.2,
                  norm_cfg: Optional[dict] = None,
                  loss_seg: Optional[dict] = None,
@@ -66,6 +72,10 @@ class ImageLaneAuxHead(BaseModule):
                                   pull_margin=1.0,
                                   push_margin=10.0,
                                   loss_weight=0.5)
+        if len(upsample_scales) != 2 or min(upsample_scales) < 1:
+            raise ValueError(f'ImageLaneAuxHead: upsample_scales must be two factors >= 1, got '
+                             f'{upsample_scales}')
+        self.upsample_scales = (float(upsample_scales[0]), float(upsample_scales[1]))
         self.in_channels = in_channels
         self.output_size = (int(output_size[0]), int(output_size[1]))
         self.lift_block = LaneResidualBlock(in_channels, 64, 128, dropout, norm_cfg)
@@ -90,9 +100,11 @@ class ImageLaneAuxHead(BaseModule):
         if feat.dim() != 4 or feat.shape[1] != self.in_channels:
             raise ValueError(f'ImageLaneAuxHead.forward: feat must have shape '
                              f'(B, {self.in_channels}, h, w), got {tuple(feat.shape)}')
-        x = self.lift_block(F.interpolate(feat, scale_factor=2.0, mode='nearest'))
-        x = self.reduce_block(F.interpolate(x, scale_factor=2.0, mode='nearest'))
-        x = self.refine_block(F.interpolate(x, size=self.output_size, mode='nearest'))
+        x = self.lift_block(_upsample(feat, self.upsample_scales[0]))
+        x = self.reduce_block(_upsample(x, self.upsample_scales[1]))
+        if tuple(x.shape[-2:]) != self.output_size:
+            x = F.interpolate(x, size=self.output_size, mode='nearest')
+        x = self.refine_block(x)
         return self.branches(x)
 
     def loss(self, outputs: Dict[str, Tensor], targets: Dict[str, Tensor]) -> Dict[str, Tensor]:
@@ -112,3 +124,10 @@ class ImageLaneAuxHead(BaseModule):
         return dict(loss_2d_seg=self.loss_seg(outputs['seg'], targets['seg']),
                     loss_2d_embedding=self.loss_embedding(outputs['embedding'],
                                                           targets['instance']))
+
+
+def _upsample(feat: Tensor, scale: float) -> Tensor:
+    """Nearest upsampling of a (B, C, h, w) map by ``scale`` (identity for 1)."""
+    if scale == 1.0:
+        return feat
+    return F.interpolate(feat, scale_factor=scale, mode='nearest')
