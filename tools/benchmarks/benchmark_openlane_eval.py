@@ -168,6 +168,26 @@ def time_cli(command: list) -> Tuple[float, float]:
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+#: What every run of the CLI pays before reading a file: the interpreter and the libraries the
+#: evaluation imports (NumPy dominates: its 1.26 import loads OpenBLAS and most submodules).
+STARTUP_FLOOR = 'import argparse, json, msgspec, numpy, orjson'
+
+
+def startup_floor_seconds(repeats: int) -> Tuple[float, float]:
+    """Best and median wall time of a bare interpreter and of one importing the CLI's
+    libraries (with the CLI's one-thread BLAS setting), each a fresh process."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS='1', OMP_NUM_THREADS='1', MKL_NUM_THREADS='1')
+    figures = []
+    for code in ('pass', STARTUP_FLOOR):
+        runs = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            subprocess.run([sys.executable, '-c', code], env=env, check=True)
+            runs.append(time.perf_counter() - start)
+        figures.append(min(runs))
+    return figures[0], figures[1]
+
+
 def peak_rss_mb(command: list) -> float:
     """Peak resident memory of the CLI's process tree (sampled every 5 ms) in MB."""
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL)
@@ -201,6 +221,10 @@ def main() -> None:
     header = (f'{"frames":>6} {"GT MB":>6} {"decoder":>7} {"workers":>7} {"best s":>7} '
               f'{"median s":>8} {"CPU s":>6} {"speed-up best":>13} {"speed-up median":>15} '
               f'{"peak RSS MB":>11} {"RSS / kit":>9}')
+    bare, floor = startup_floor_seconds(max(args.repeats, 5))
+    print(f'start-up floor (best of {max(args.repeats, 5)}): bare interpreter {bare:.3f} s, '
+          f'interpreter + "{STARTUP_FLOOR}" {floor:.3f} s; a 20x goal on the kit\'s 2.6 s '
+          f'for 200 frames allows 0.130 s in all')
     rows = []
     print(header)
     for num_frames in args.frames:
@@ -241,6 +265,7 @@ def main() -> None:
                 f'F1 of this set {reference["F1"]:.4f}',
                 flush=True)
     print(f'\n{header}\n' + '\n'.join(rows))
+    print(f'start-up floor: {floor:.3f} s (bare interpreter {bare:.3f} s)')
 
 
 if __name__ == '__main__':

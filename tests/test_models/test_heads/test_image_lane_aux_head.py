@@ -77,3 +77,14 @@ def test_upsample_scales_set_the_block_resolutions():
     assert seen == {'reduce': (24, 32)}
     with pytest.raises(ValueError, match='upsample_scales'):
         ImageLaneAuxHead(8, upsample_scales=(2.0, 0.5))
+
+
+def test_channels_scale_the_widths():
+    head = ImageLaneAuxHead(16, output_size=(12, 16), channels=(8, 24))
+    convs = [m for m in head.modules() if isinstance(m, nn.Conv2d)]
+    widths = {tuple(conv.weight.shape[:2]) for conv in convs}
+    assert {(8, 16), (24, 8), (8, 24), (32, 8), (24, 32), (32, 24)} <= widths
+    assert not any(128 in shape or 64 in shape for shape in widths)
+    assert tuple(head(torch.randn(1, 16, 6, 8))['seg'].shape) == (1, 1, 12, 16)
+    with pytest.raises(ValueError, match='channels'):
+        ImageLaneAuxHead(16, channels=(8, ))

@@ -24,13 +24,18 @@ class ImageLaneAuxHead(BaseModule):
     logit) and ``embedding`` (k=``embedding_channels``). Every residual body has a Dropout2d.
 
     With ``embedding_channels=2`` the head has 1,198,659 parameters at C=1024 and 657,987 at
-    C=256, as the official model.
+    C=256, as the official model. ``channels=(narrow, wide)`` scales the widths written 64 / 128
+    above (official (64, 128)): the first two residual blocks C -> narrow -> wide and
+    wide -> narrow -> 32, the neck 32 -> wide -> 32 and the branches 32 -> wide -> narrow -> k.
 
     Args:
         in_channels (int): channels C of the image feature.
         output_size (tuple[int, int]): (height, width) of the predicted maps; it must equal the
             size of the 2D targets. Defaults to (144, 256), the official OpenLane value.
         embedding_channels (int): embedding dimension. Defaults to 2 (official).
+        channels (Sequence[int]): (narrow, wide) widths, see above. Defaults to (64, 128)
+            (official). The head runs at the full ``output_size``, so on a CPU it can cost more
+            than the rest of a small model: the demo's (32, 64) is about 4x cheaper.
         upsample_scales (tuple[float, float]): nearest upsampling factors before the first and
             the second residual block. Defaults to (2.0, 2.0), the official head. A scale of 1
             skips that upsampling; a small model whose feature is already near ``output_size``
@@ -52,6 +57,7 @@ class ImageLaneAuxHead(BaseModule):
                  in_channels: int,
                  output_size: Sequence[int] = (144, 256),
                  embedding_channels: int = 2,
+                 channels: Sequence[int] = (64, 128),
                  upsample_scales: Sequence[float] = (2.0, 2.0),
                  dropout: float = 0.2,
                  norm_cfg: Optional[dict] = None,
@@ -78,11 +84,17 @@ class ImageLaneAuxHead(BaseModule):
         self.upsample_scales = (float(upsample_scales[0]), float(upsample_scales[1]))
         self.in_channels = in_channels
         self.output_size = (int(output_size[0]), int(output_size[1]))
-        self.lift_block = LaneResidualBlock(in_channels, 64, 128, dropout, norm_cfg)
-        self.reduce_block = LaneResidualBlock(128, 64, 32, dropout, norm_cfg)
+        if len(channels) != 2 or min(channels) <= 0:
+            raise ValueError(f'ImageLaneAuxHead: channels must be two positive ints (narrow, '
+                             f'wide), got {channels}')
+        narrow, wide = (int(c) for c in channels)
+        self.lift_block = LaneResidualBlock(in_channels, narrow, wide, dropout, norm_cfg)
+        self.reduce_block = LaneResidualBlock(wide, narrow, 32, dropout, norm_cfg)
         self.refine_block = LaneResidualBlock(32, 16, 32, dropout, norm_cfg)
         self.branches = LaneMultiBranchHead(32,
                                             dict(seg=1, embedding=embedding_channels),
+                                            neck_channels=wide,
+                                            hidden_channels=(wide, narrow),
                                             norm_cfg=norm_cfg)
         self.loss_seg = MODELS.build(loss_seg)
         self.loss_embedding = MODELS.build(loss_embedding)
