@@ -2,9 +2,13 @@
 """Time the OpenLane data pipeline per frame on one CPU core: each transform, the training
 targets alone (height map + BEV + 2D) and the whole pipeline.
 
+The BEV grid and the training pipeline are those of a dataset config (default
+``configs/_base_/datasets/openlane-1000.py``); ``--size`` overrides its ``LaneResize``.
+
 Usage (on a synthetic set from ``tools/create_synthetic_openlane.py`` or real OpenLane):
     python tools/benchmarks/benchmark_data_pipeline.py DATA_ROOT [--split training] \
-        [--ann-file openlane_lane3d_1000_infos_training.pkl] [--num-frames 50] [--repeats 3]
+        [--ann-file openlane_lane3d_1000_infos_training.pkl] [--num-frames 50] [--repeats 3] \
+        [--config configs/_base_/datasets/openlane-1000.py] [--size H W]
 """
 import os
 
@@ -12,35 +16,32 @@ for _name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ[_name] = '1'
 
 import argparse  # noqa: E402
+import copy  # noqa: E402
+import os.path as osp  # noqa: E402
 import time  # noqa: E402
 from collections import OrderedDict  # noqa: E402
+from typing import List, Optional, Tuple  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+from mmengine.config import Config  # noqa: E402
 
 from projects.HSDF_Lane.hsdf_lane import datasets  # noqa: E402,F401  (registers the classes)
 from projects.HSDF_Lane.hsdf_lane.registry import DATASETS, TRANSFORMS  # noqa: E402
 
-BEV_GRID = dict(forward_range=(3., 103.), lateral_range=(-12., 12.), resolution=0.5)
 TARGET_STAGES = ('LoadLaneHeightMap', 'GenerateBEVLaneTargets', 'GenerateImageLaneTargets')
+DEFAULT_CONFIG = osp.join(osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__)))),
+                          'configs', '_base_', 'datasets', 'openlane-1000.py')
 
 
-def train_pipeline(size):
-    """The training pipeline of the dataset configs."""
-    return [
-        dict(type='LoadLaneImageFromFile'),
-        dict(type='LoadLaneHeightMap', bev_grid=BEV_GRID),
-        dict(type='LaneResize', size=size),
-        dict(type='LanePhotoMetricAug'),
-        dict(type='GenerateBEVLaneTargets',
-             bev_grid=BEV_GRID,
-             heatmap_sigma=2.0,
-             heatmap_radius=6,
-             min_lane_length=3.0),
-        dict(type='GenerateImageLaneTargets', output_size=(144, 256), thickness=3),
-        dict(type='PackLaneInputs'),
-    ]
+def train_pipeline(cfg: Config, size: Optional[Tuple[int, int]]) -> List[dict]:
+    """The config's training pipeline, with ``LaneResize`` set to ``size`` if given."""
+    pipeline = copy.deepcopy(cfg.train_pipeline)
+    for step in pipeline:
+        if step['type'] == 'LaneResize' and size is not None:
+            step['size'] = size
+    return pipeline
 
 
 def parse_args() -> argparse.Namespace:
@@ -51,12 +52,18 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('--ann-file', default='', help='info file (default: scan the JSONs)')
     parser.add_argument('--num-frames', type=int, default=50)
     parser.add_argument('--repeats', type=int, default=3)
-    parser.add_argument('--size', type=int, nargs=2, default=(600, 800), help='network input h w')
+    parser.add_argument('--config', default=DEFAULT_CONFIG,
+                        help='dataset config giving the BEV grid and the training pipeline')
+    parser.add_argument('--size', type=int, nargs=2, help='network input h w (default: the '
+                        "config's)")
     return parser.parse_args()
 
 
 def main() -> None:
     args = parse_args()
+    cfg = Config.fromfile(args.config)
+    pipeline = train_pipeline(cfg, tuple(args.size) if args.size else None)
+    input_size = next(step['size'] for step in pipeline if step['type'] == 'LaneResize')
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
     start = time.perf_counter()
@@ -66,9 +73,9 @@ def main() -> None:
              split=args.split,
              version=args.version,
              ann_file=args.ann_file,
-             bev_grid=BEV_GRID))
+             bev_grid=cfg.bev_grid))
     startup = time.perf_counter() - start
-    transforms = [TRANSFORMS.build(cfg) for cfg in train_pipeline(tuple(args.size))]
+    transforms = [TRANSFORMS.build(step) for step in pipeline]
     names = ['get_data_info'] + [type(t).__name__ for t in transforms]
     num_frames = min(args.num_frames, len(dataset))
     if num_frames == 0:
@@ -96,7 +103,7 @@ def main() -> None:
     total = sum(per_frame.values())
     print(f'data_root={args.data_root} split={args.split} frames={num_frames} '
           f'repeats={args.repeats} lanes/frame={np.mean(lanes_per_frame):.1f} '
-          f'image={image_shape} -> {tuple(args.size)} '
+          f'image={image_shape} -> {tuple(input_size)} '
           f'threads=1 startup={startup * 1e3:.0f} ms ({len(dataset)} frames)')
     print(f'{"stage":<28}{"mean ms":>10}{"median ms":>11}')
     for name, values in per_frame.items():

@@ -174,8 +174,8 @@ STARTUP_FLOOR = 'import argparse, json, msgspec, numpy, orjson'
 
 
 def startup_floor_seconds(repeats: int) -> Tuple[float, float]:
-    """Best and median wall time of a bare interpreter and of one importing the CLI's
-    libraries (with the CLI's one-thread BLAS setting), each a fresh process."""
+    """Best wall time (of ``repeats`` fresh processes) of a bare interpreter and of one that
+    imports the CLI's libraries with the CLI's one-thread BLAS setting."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS='1', OMP_NUM_THREADS='1', MKL_NUM_THREADS='1')
     figures = []
     for code in ('pass', STARTUP_FLOOR):
@@ -222,9 +222,10 @@ def main() -> None:
               f'{"median s":>8} {"CPU s":>6} {"speed-up best":>13} {"speed-up median":>15} '
               f'{"peak RSS MB":>11} {"RSS / kit":>9}')
     bare, floor = startup_floor_seconds(max(args.repeats, 5))
+    fastest_kit = KIT_QUOTED[200]['seconds'][0]
     print(f'start-up floor (best of {max(args.repeats, 5)}): bare interpreter {bare:.3f} s, '
-          f'interpreter + "{STARTUP_FLOOR}" {floor:.3f} s; a 20x goal on the kit\'s 2.6 s '
-          f'for 200 frames allows 0.130 s in all')
+          f'interpreter + "{STARTUP_FLOOR}" {floor:.3f} s; a 20x goal on the kit\'s '
+          f'{fastest_kit} s for 200 frames allows {fastest_kit / 20:.3f} s in all')
     rows = []
     print(header)
     for num_frames in args.frames:

@@ -6,10 +6,11 @@ Used by the datasets when they scan raw annotations and by the info-file convert
 import logging
 from typing import Any, Callable, Dict, List, Sequence, Tuple
 
+from mmengine.fileio import dump
 from mmengine.logging import print_log
 from mmengine.utils import track_iter_progress, track_parallel_progress
 
-from .lane_parsing import LaneDataError
+from .lane_parsing import INFO_VERSION, LaneDataError
 
 #: (frame, reason) of every skipped frame.
 SkippedFrames = List[Tuple[str, str]]
@@ -104,3 +105,28 @@ def report_skipped(dataset_name: str, num_loaded: int, skipped: SkippedFrames,
             f'(skip_invalid={skip_invalid})',
             logger='current',
             level=logging.INFO)
+
+
+def write_info_file(out_file: str, infos: List[Dict[str, Any]], skipped: SkippedFrames,
+                    metainfo: Dict[str, Any], name: str, skip_invalid: bool) -> str:
+    """Write an mmengine info file and report what was skipped.
+
+    The file is ``dict(metainfo=..., data_list=infos)`` (pickle protocol 4); ``metainfo`` gets
+    ``info_version`` and ``num_skipped`` added.
+
+    Args:
+        out_file (str): the ``.pkl`` path.
+        infos (list[dict]): one info dict per kept frame.
+        skipped (list): ``(frame, reason)`` of the skipped frames.
+        metainfo (dict): dataset, split, ... of the file.
+        name (str): what the log lines call this file, e.g. ``'create_openlane_infos(...)'``.
+        skip_invalid (bool): whether skipping was enabled.
+
+    Returns:
+        str: ``out_file``.
+    """
+    metainfo = dict(metainfo, info_version=INFO_VERSION, num_skipped=len(skipped))
+    dump(dict(metainfo=metainfo, data_list=infos), out_file, protocol=4)
+    report_skipped(name, len(infos), skipped, skip_invalid)
+    print_log(f'wrote {out_file}', logger='current', level=logging.INFO)
+    return out_file

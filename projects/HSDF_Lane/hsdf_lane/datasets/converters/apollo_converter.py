@@ -1,17 +1,12 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """Apollo-Sim official split files -> mmengine info files ``{metainfo, data_list}`` (pkl)."""
-import logging
 import os
 import os.path as osp
 from functools import partial
 from typing import List, Sequence
 
-from mmengine.fileio import dump
-from mmengine.logging import print_log
-
 from ..apollo_dataset import APOLLO_SPLITS, APOLLO_SUBSETS, parse_apollo_task, read_jsonl_tasks
-from ..info_collection import collect_infos, report_skipped
-from ..lane_parsing import INFO_VERSION
+from ..info_collection import collect_infos, write_info_file
 
 
 def apollo_info_path(out_dir: str, split: str, subset: str) -> str:
@@ -58,16 +53,10 @@ def create_apollo_infos(root_path: str,
             infos, skipped = collect_infos(
                 tasks, partial(parse_apollo_task, drop_invisible_points=drop_invisible_points),
                 [task[0] for task in tasks], skip_invalid, workers)
-            metainfo = dict(dataset='ApolloSim',
-                            split=split,
-                            subset=subset,
-                            info_version=INFO_VERSION,
-                            drop_invisible_points=drop_invisible_points,
-                            num_skipped=len(skipped))
-            out_file = apollo_info_path(out_dir, split, subset)
-            dump(dict(metainfo=metainfo, data_list=infos), out_file, protocol=4)
-            report_skipped(f'create_apollo_infos({split}/{subset})', len(infos), skipped,
-                           skip_invalid)
-            print_log(f'wrote {out_file}', logger='current', level=logging.INFO)
-            written.append(out_file)
+            metainfo = dict(dataset='ApolloSim', split=split, subset=subset,
+                            drop_invisible_points=drop_invisible_points)
+            written.append(
+                write_info_file(apollo_info_path(out_dir, split, subset), infos, skipped,
+                                metainfo, f'create_apollo_infos({split}/{subset})',
+                                skip_invalid))
     return written

@@ -6,11 +6,9 @@ import os.path as osp
 from functools import partial
 from typing import List, Sequence
 
-from mmengine.fileio import dump
 from mmengine.logging import print_log
 
-from ..info_collection import collect_infos, report_skipped
-from ..lane_parsing import INFO_VERSION
+from ..info_collection import collect_infos, write_info_file
 from ..openlane_dataset import (OPENLANE_SPLITS, OPENLANE_VERSIONS, parse_openlane_task,
                                 scan_openlane_annotations)
 
@@ -66,16 +64,10 @@ def create_openlane_infos(root_path: str,
         infos, skipped = collect_infos(
             tasks, partial(parse_openlane_task, drop_invisible_points=drop_invisible_points),
             [task[0] for task in tasks], skip_invalid, workers)
-        metainfo = dict(dataset='OpenLane',
-                        version=version,
-                        split=split,
-                        info_version=INFO_VERSION,
-                        drop_invisible_points=drop_invisible_points,
-                        num_skipped=len(skipped))
-        out_file = openlane_info_path(out_dir, version, split)
-        dump(dict(metainfo=metainfo, data_list=infos), out_file, protocol=4)
-        report_skipped(f'create_openlane_infos({version}/{split})', len(infos), skipped,
-                       skip_invalid)
-        print_log(f'wrote {out_file}', logger='current', level=logging.INFO)
-        written.append(out_file)
+        metainfo = dict(dataset='OpenLane', version=version, split=split,
+                        drop_invisible_points=drop_invisible_points)
+        written.append(
+            write_info_file(openlane_info_path(out_dir, version, split), infos, skipped,
+                            metainfo, f'create_openlane_infos({version}/{split})',
+                            skip_invalid))
     return written

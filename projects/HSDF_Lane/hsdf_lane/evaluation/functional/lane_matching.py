@@ -19,7 +19,7 @@ matrices (at most :data:`MAX_ENUMERATED_ASSIGNMENTS` candidate assignments, e.g.
 assignment of ``min(G, P)`` pairs is enumerated and, if exactly one reaches the minimum total
 cost, that one is returned (again the only optimum, so OR-Tools would return it too). Only
 frames with several optimal assignments, or too large to enumerate, go to OR-Tools, which is
-imported on first use (35-50 ms, a quarter of a 200-frame evaluation).
+imported on first use (35-50 ms, a fifth of a 200-frame evaluation).
 """
 import itertools
 import math
@@ -34,7 +34,8 @@ import numpy as np
 _SAFE_COST = 2**31
 
 #: Largest number of candidate assignments :func:`enumerated_unique_optimum` compares
-#: (8! = 40,320: 8 x 8 in about 3 ms; OpenLane frames rarely have more than 6 lanes a side).
+#: (8! = 40,320). Measured: 8 x 8 in 1.6 ms (plus 20 ms once per process to build its
+#: permutation table), 6 x 6 in 0.04 ms.
 MAX_ENUMERATED_ASSIGNMENTS = 40320
 
 

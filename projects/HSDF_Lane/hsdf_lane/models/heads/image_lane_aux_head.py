@@ -35,12 +35,15 @@ class ImageLaneAuxHead(BaseModule):
         embedding_channels (int): embedding dimension. Defaults to 2 (official).
         channels (Sequence[int]): (narrow, wide) widths, see above. Defaults to (64, 128)
             (official). The head runs at the full ``output_size``, so on a CPU it can cost more
-            than the rest of a small model: the demo's (32, 64) is about 4x cheaper.
+            than the rest of a small model: in the CPU demo setting (64-channel stride-8
+            feature, 48 x 72 output, batch 4) (32, 64) takes its forward from 0.081 s to
+            0.036 s.
         upsample_scales (tuple[float, float]): nearest upsampling factors before the first and
             the second residual block. Defaults to (2.0, 2.0), the official head. A scale of 1
             skips that upsampling; a small model whose feature is already near ``output_size``
-            uses e.g. (2.0, 1.0) so the 128-channel block does not run at 4x the output
-            resolution only to be resized down (the CPU demo: 0.13 s of a 0.29 s forward).
+            uses e.g. (2.0, 1.0) so its second block does not run at 4x the output resolution
+            only to be resized down (in the CPU demo that cut the head's forward from 0.13 s to
+            0.086 s of a 0.25 s model forward).
         dropout (float): Dropout2d probability in the residual blocks. Defaults to 0.2.
         norm_cfg (dict, optional): norm layer config; None means BN.
         loss_seg (dict, optional): segmentation loss config, called as
