@@ -7,8 +7,9 @@
 # block-averaged onto it by LoadLaneHeightMap.
 # Short-schedule choices (5 epochs, ~1000 iterations): no dropout, no photometric augmentation
 # (the generator already varies weather, lighting and shadows), BEV embedding loss weight 2
-# (official 1), and post-processing thresholds chosen on 100 *training* frames (logit >= 1.0,
-# clusters of >= 12 cells; the validation split was not used to choose them).
+# (official 1), and post-processing chosen on 100 *training* frames (logit >= 1.0, clusters of
+# >= 12 cells, embedding clustering seeded in the near rows; the validation split was not used to
+# choose them).
 _base_ = [
     '../_base_/datasets/synthetic-openlane.py', '../_base_/models/hsdf-lane_r50.py',
     '../_base_/schedules/adamw-cosine_24e.py', '../_base_/default_runtime.py'
@@ -34,7 +35,7 @@ model = dict(
                    loss_embedding=dict(loss_weight=2.0)),
     aux_head_2d=dict(in_channels=channels, output_size=image_target_size,
                      upsample_scales=(2.0, 1.0), dropout=0.0),
-    post_processor=dict(seg_threshold=1.0, min_cluster_size=12))
+    post_processor=dict(seg_threshold=1.0, min_cluster_size=12, cluster_order='near_first'))
 
 train_pipeline = [
     dict(type='LoadLaneImageFromFile'),

@@ -135,6 +135,44 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match='row_coordinate'):
         LanePostProcessor(BEV_GRID, row_coordinate='bottom')
 
+    with pytest.raises(ValueError, match='cluster_order'):
+        LanePostProcessor(BEV_GRID, cluster_order='random')
+
+
+def _far_blur_scene():
+    """Lanes A (column 10) and B (column 14) over rows 0-19; B's code is (11, 0), A's is (0, 0)
+    except in the far rows 0-4, where it is blurred to (5, 0)."""
+    grid = BEVGrid.from_cfg(BEV_GRID)
+    seg = np.full(grid.shape, -5.0)
+    embedding = np.zeros((2, ) + grid.shape)
+    seg[:20, [10, 14]] = 2.0
+    embedding[0, :20, 14] = 11.0
+    embedding[0, :5, 10] = 5.0
+    return dict(seg=seg, embedding=embedding, offset=np.zeros(grid.shape),
+                height=np.zeros(grid.shape))
+
+
+def test_cluster_order_near_first_seeds_centres_in_near_rows():
+    maps = _far_blur_scene()
+    x_a, x_b = -12.0 + 10.5 * 0.5, -12.0 + 14.5 * 0.5  # offset logit 0 -> cell centre
+    # far first (official): row 0 founds a centre at (5, 0), B (distance 6 < 6.5) joins it and
+    # moves it to (8, 0); from row 5 A's (0, 0) is 8 away and founds a second cluster. Lane 1
+    # averages A and B in rows 0-4 (x midway) and is B below; lane 2 is A's rows 5-19.
+    far = LanePostProcessor(BEV_GRID, min_cluster_size=10).process_single(**maps)
+    assert [len(p) for p in far.points] == [20, 15]
+    np.testing.assert_allclose(far.points[0][:, 0], [x_b] * 15 + [(x_a + x_b) / 2] * 5)
+    np.testing.assert_allclose(far.points[1][:, 0], x_a)
+    # near first: rows 19-5 found A at (0, 0) and B at (11, 0); A's blurred (5, 0) is 5 from A's
+    # centre and 6 from B's, so both lanes come out whole (A first: creation order).
+    near = LanePostProcessor(BEV_GRID, min_cluster_size=10,
+                             cluster_order='near_first').process_single(**maps)
+    assert [len(p) for p in near.points] == [20, 20]
+    np.testing.assert_allclose(near.points[0][:, 0], x_a)
+    np.testing.assert_allclose(near.points[1][:, 0], x_b)
+    y_rows = 103.0 - (np.arange(20)[::-1] + 0.5) * 0.5
+    for points in near.points:
+        np.testing.assert_allclose(points[:, 1], y_rows)
+
 
 def _per_pixel_reference(embeddings, margin):
     """The straightforward per-pixel greedy clustering (incremental running means)."""
