@@ -43,7 +43,7 @@ def greedy_row_cluster(embeddings: np.ndarray, rows: np.ndarray, margin: float) 
     Args:
         embeddings (np.ndarray): (N, D) embeddings of the lane pixels in raster order.
         rows (np.ndarray): (N,) BEV row of each pixel, non-decreasing (any non-decreasing row
-            key works, e.g. ``-row`` for pixels listed nearest row first).
+            key works, e.g. the row of a vertically flipped map to visit the near rows first).
         margin (float): distance threshold (> 0).
 
     Returns:
@@ -159,9 +159,9 @@ class LanePostProcessor:
         cluster_order (str): ``'far_first'`` (official) or ``'near_first'``. The greedy
             clustering seeds its cluster centres with the first rows it visits; near rows are
             the sharpest part of a BEV prediction, so seeding there keeps far, blurred pixels
-            from founding or dragging the centres. On the CPU demo's final checkpoint (synthetic
-            validation split, margin 6.5) near-first raised F1 from 0.635 to 0.670. Defaults to
-            ``'far_first'``.
+            from founding or dragging the centres. On the CPU demo's lr 2e-3 checkpoint (margin
+            6.5) near-first raised F1 from 0.742 to 0.799 on 100 training frames and from 0.635
+            to 0.670 on the synthetic validation split. Defaults to ``'far_first'``.
         default_label (int): category id given to every lane. Defaults to 1 (OpenLane
             white-dash).
     """
@@ -243,13 +243,16 @@ class LanePostProcessor:
         if embedding.ndim != 3 or embedding.shape[1:] != grid_shape:
             raise ValueError(f'LanePostProcessor: embedding must be (D, {grid_shape[0]}, '
                              f'{grid_shape[1]}), got {embedding.shape}')
-        rows, cols = np.nonzero(seg >= self.seg_threshold)
-        row_keys = rows
-        if self.cluster_order == 'near_first':  # last (nearest) row first, columns left to right
-            order = np.lexsort((cols, -rows))
-            rows, cols = rows[order], cols[order]
-            row_keys = -rows
-        labels = greedy_row_cluster(embedding[:, rows, cols].T, row_keys, self.embedding_margin)
+        # visit_rows: the row key of the visiting order (raster order of the map, or of the
+        # row-flipped map for near-first)
+        if self.cluster_order == 'near_first':
+            visit_rows, cols = np.nonzero(seg[::-1] >= self.seg_threshold)
+            rows = grid_shape[0] - 1 - visit_rows
+        else:
+            rows, cols = np.nonzero(seg >= self.seg_threshold)
+            visit_rows = rows
+        labels = greedy_row_cluster(embedding[:, rows, cols].T, visit_rows,
+                                    self.embedding_margin)
         sizes = np.bincount(labels, minlength=1)
         keep = sizes[labels] >= self.min_cluster_size
         rows, cols, labels = rows[keep], cols[keep], labels[keep]
