@@ -1,0 +1,140 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Official-layout checkpoints rebuilt from the recipe of ``tests/data/official_model``.
+
+The official model's state dict is regenerated key by key from its listing (seeded uniform
+values, see the README there), and the 18 geometry buffers are computed here from the official
+model's definitions (OpenLane grid: rows at x_fwd = 103 - (i + 0.5) / 2, columns at
+x_right = (j + 0.5) / 2 - 12, +-5 deg wedge, 1.5 m steps from z_min clamped to z_max), in float32
+like the official code, independently of the package's own geometry.
+"""
+import json
+import math
+import zlib
+from pathlib import Path
+from typing import Dict, Tuple
+
+import torch
+from torch import Tensor
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+FIXTURE_DIR = REPO_ROOT / 'tests' / 'data' / 'official_model'
+SEED = 20261217
+#: Waymo camera -> OpenCV camera, left-multiplied onto road2cam by the official model.
+CAMERAW2CAMERA = torch.tensor([[0., -1., 0., 0.], [0., 0., -1., 0.], [1., 0., 0., 0.],
+                               [0., 0., 0., 1.]])
+
+
+def _generator(name: bytes) -> torch.Generator:
+    return torch.Generator().manual_seed((zlib.crc32(name) ^ SEED) & 0x7FFFFFFF)
+
+
+def recipe_value(key: str, shape) -> Tensor:
+    """The recipe tensor of one official key (float32)."""
+    leaf = key.rsplit('.', 1)[-1]
+    u = torch.rand(shape, generator=_generator(key.encode()), dtype=torch.float64) * 2 - 1
+    if leaf == 'running_var':
+        value = 1 + 0.25 * (u + 1)
+    elif leaf == 'running_mean':
+        value = 0.1 * u
+    elif len(shape) >= 2:
+        value = u / math.sqrt(math.prod(shape[1:]))
+    elif leaf == 'weight':
+        value = 1 + 0.1 * u
+    else:
+        value = 0.1 * u
+    if key.startswith('implicit_mlp.layer2.4.'):
+        value = value * 30
+    return value.float()
+
+
+def load_fixture(arch: str) -> dict:
+    """``outputs``, ``inputs``, ``key_sums``, ``stage_probes`` of one architecture."""
+    return torch.load(FIXTURE_DIR / f'{arch}_outputs.pt', weights_only=True)
+
+
+def rebuild_official_state_dict(arch: str) -> Dict[str, Tensor]:
+    """The official model state dict (plain keys, listing order) with the geometry buffers."""
+    listing = json.loads((FIXTURE_DIR / f'{arch}_state_dict_keys.json').read_text())
+    geometry = official_geometry_reference()
+    state = {}
+    for entry in listing['keys']:
+        key, shape = entry['key'], tuple(entry['shape'])
+        if entry['kind'] == 'geometry_buffer':
+            state[key] = geometry[key]
+        elif key.endswith('num_batches_tracked'):
+            state[key] = torch.zeros(shape, dtype=torch.long)
+        else:
+            state[key] = recipe_value(key, shape)
+        assert tuple(state[key].shape) == shape, key
+    assert len(state) == listing['n_keys']
+    return state
+
+
+def official_geometry_reference() -> Dict[str, Tensor]:
+    """The 18 geometry buffers of the official model on the OpenLane grid (float32)."""
+    num_rows, num_cols, spacing, base_tau = 200, 48, 1.5, 0.3
+    rows, cols = torch.meshgrid(torch.arange(num_rows, dtype=torch.float32),
+                                torch.arange(num_cols, dtype=torch.float32), indexing='ij')
+    forward = 103 - (rows + 0.5) / 2
+    right = (cols + 0.5) / 2 - 12
+    tan = torch.tan(torch.tensor(5 * math.pi / 180, dtype=torch.float32))
+    z_min, z_max = -forward * tan, forward * tan
+    base = torch.stack((right, forward, torch.ones_like(rows)), -1)
+    num_max = int(math.ceil(float((z_max - z_min).max()) / spacing)) + 1
+    steps = torch.arange(num_max, dtype=torch.float32).view(-1, 1, 1)
+    unclamped = z_min[None] + steps * spacing
+    z_all = torch.minimum(unclamped, z_max[None])
+    pad = unclamped > z_max[None] + 1e-4
+    pad[:2] = False
+    valid_indices = (~pad).permute(1, 2, 0).reshape(-1).nonzero().squeeze(1)
+    x_norm, y_norm = (forward - 53) / 50, right / 12
+    z_norm = 2 * (z_all - z_min[None]) / (z_max - z_min).clamp(min=1e-6)[None] - 1
+    coord_all = torch.stack((x_norm[..., None].expand(-1, -1, num_max),
+                             y_norm[..., None].expand(-1, -1, num_max),
+                             z_norm.permute(1, 2, 0)), -1)
+    ref_y, ref_x = torch.meshgrid(torch.linspace(0.5, num_rows - 0.5, num_rows),
+                                  torch.linspace(0.5, num_cols - 0.5, num_cols), indexing='ij')
+    return {
+        'matrix_cameraw2camera': CAMERAW2CAMERA.clone(),
+        'xv_': rows, 'yv_': cols, 'z_min_anchor': z_min, 'z_max_anchor': z_max,
+        'base_coords': base, 'x_norm': x_norm, 'y_norm': y_norm, 'z_all': z_all,
+        'k_pad_mask': pad[None], '_sdf_valid_mask': (~pad).float()[None],
+        'valid_indices': valid_indices,
+        'adaptive_tau': (base_tau * ((z_max - z_min) / spacing).clamp(0.3, 3.0))[None, None],
+        'base_coords_tiled': base[None].expand(num_max, -1, -1, -1).reshape(-1, num_cols, 3),
+        'coord_norm_all': coord_all,
+        'coord_valid': coord_all.reshape(-1, 3)[valid_indices],
+        '_ref_2d': torch.stack((ref_x.reshape(-1) / num_cols, ref_y.reshape(-1) / num_rows),
+                               -1)[None, :, None],
+        'implicit_mlp.pos_encoder.freq_bands': 2.0**torch.linspace(0, 5, 6),
+    }
+
+
+def official_training_checkpoint(state: Dict[str, Tensor]) -> dict:
+    """Wrap an official model state dict like the official training script saves it."""
+    model_state = {f'model.{key}': value for key, value in state.items()}
+    model_state['bce.pos_weight'] = torch.tensor([10.0])
+    first = next(iter(state.values()))
+    optimizer_state = dict(
+        state={0: dict(step=torch.tensor(120.), exp_avg=torch.zeros_like(first),
+                       exp_avg_sq=torch.zeros_like(first))},
+        param_groups=[dict(lr=5e-4, betas=(0.9, 0.999), eps=1e-8, weight_decay=1e-2,
+                           amsgrad=False, params=[0])])
+    scheduler = dict(T_max=24, eta_min=0.0, base_lrs=[5e-4], last_epoch=3, _step_count=4,
+                     _last_lr=[4.9e-4])
+    return dict(model_state=model_state, optimizer_state=optimizer_state, epoch=3,
+                scheduler=scheduler, wandb_run_id='abc123')
+
+
+def fixture_image() -> Tensor:
+    """The fixture's (1, 3, 600, 800) network input."""
+    u = torch.rand((1, 3, 600, 800), generator=_generator(b'__input_image__'),
+                   dtype=torch.float64)
+    return ((u * 2 - 1) * 2).float()
+
+
+def fixture_cameras(inputs: dict) -> Tuple[Tensor, Tensor]:
+    """(K, ground2cam) of the fixture: our ground frame is the official road frame, so
+    ground2cam = (Waymo camera -> OpenCV camera) @ road2cam."""
+    return inputs['intrinsic'][0].float(), (CAMERAW2CAMERA.double()
+                                            @ inputs['road2cam'][0].double()).float()

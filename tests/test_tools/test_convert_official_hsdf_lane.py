@@ -1,0 +1,174 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""tools/model_converters/convert_official_hsdf_lane.py: mapping, refusals and loading.
+
+Uses the FPN architecture (the cheaper model); ``test_official_parity.py`` converts both and
+checks the converted weights numerically.
+"""
+import copy
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+from mmengine.config import Config
+from mmengine.registry import init_default_scope
+from mmengine.runner import Runner, load_checkpoint
+from official_model_fixture import (REPO_ROOT, official_geometry_reference,
+                                    official_training_checkpoint, rebuild_official_state_dict)
+
+from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (
+    OFFICIAL_CONFIGS, OfficialCheckpointError, convert_official_state_dict,
+    detect_official_arch, map_official_key, split_official_checkpoint)
+from projects.HSDF_Lane.hsdf_lane.models.utils.official_geometry import (
+    compare_geometry_buffers, official_geometry_buffers)
+from projects.HSDF_Lane.hsdf_lane.registry import MODELS
+
+TOOL = 'tools/model_converters/convert_official_hsdf_lane.py'
+PAPER_FPN_CONFIG = 'configs/hsdf_lane/hsdf-lane_r50-fpn_8xb4-24e_openlane-1000.py'
+
+
+def _build(config: str):
+    import projects.HSDF_Lane.hsdf_lane  # noqa: F401
+    cfg = Config.fromfile(str(REPO_ROOT / config))
+    init_default_scope('mmdet3d')
+    return cfg, MODELS.build(cfg.model)
+
+
+def _run_tool(*args):
+    env = dict(os.environ, PYTHONPATH=str(REPO_ROOT), OMP_NUM_THREADS='1')
+    return subprocess.run([sys.executable, TOOL, *map(str, args)], cwd=REPO_ROOT, env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope='module')
+def official_fpn():
+    return rebuild_official_state_dict('fpn')
+
+
+@pytest.fixture(scope='module')
+def fpn_model():
+    return _build(OFFICIAL_CONFIGS['fpn'])[1]
+
+
+@pytest.fixture(scope='module')
+def converted(official_fpn, tmp_path_factory):
+    """The CLI run on an official training checkpoint: (output path, stdout + stderr)."""
+    tmp = tmp_path_factory.mktemp('convert')
+    src, dst = tmp / 'hsdflane_fpn.pth', tmp / 'converted.pth'
+    torch.save(official_training_checkpoint(official_fpn), src)
+    proc = _run_tool(src, dst)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return dst, proc.stdout + proc.stderr
+
+
+def test_key_map_examples():
+    cases = {
+        ('base', 'bb.6.5.conv3.weight'): 'backbone.layer3.5.conv3.weight',
+        ('base', 'bb.1.running_var'): 'backbone.bn1.running_var',
+        ('fpn', 'stem.0.weight'): 'backbone.conv1.weight',
+        ('fpn', 'fpn.layer_blocks.2.bias'): 'neck.fpn_convs.2.conv.bias',
+        ('fpn', 'pe.0.col_embed.weight'): 'lspe.row_embedding.weight',
+        ('fpn', 'pe.0.row_embed.weight'): 'lspe.column_embedding.weight',
+        ('fpn', 'el.3.ffn.linear2.bias'): 'transformer.layers.3.ffn.layers.1.bias',
+        ('fpn', 'el.1.cross_attn.sampling_offsets.weight'):
+        'transformer.layers.1.cross_attn.sampling_offsets.weight',
+        ('base', 'lane_head.bev_up_new.1.module.5.running_mean'):
+        'lane_head.lift_block.body.2.bn.running_mean',
+        ('base', 'lane_head.bev_up_new.3.downsample.weight'):
+        'lane_head.reduce_block.shortcut.weight',
+        ('base', 'lane_head.head.m_offset_new.6.bias'):
+        'lane_head.branches.branches.offset.2.bias',
+        ('base', 'lane_head_2d.head.neck.4.weight'): 'aux_head_2d.branches.neck.1.bn.weight',
+        ('base', 'heatmap_head.3.weight'): 'heatmap_head.heatmap_conv.weight',
+        ('base', 'bev_smooth.2.num_batches_tracked'):
+        'view_transform.renderer.feature_smooth.2.num_batches_tracked',
+    }
+    for (arch, key), expected in cases.items():
+        assert map_official_key(key, arch) == expected, key
+    assert map_official_key('something.else', 'base') is None
+
+
+def test_converted_checkpoint_loads_strictly(converted, fpn_model, official_fpn):
+    dst, log = converted
+    checkpoint = torch.load(dst, weights_only=True)
+    meta = checkpoint['meta']
+    assert meta['source'] == 'hsdflane_fpn.pth' and meta['arch'] == 'fpn'
+    assert meta['converter_version'] and len(meta['source_sha256']) == 64
+    assert meta['config'] == OFFICIAL_CONFIGS['fpn'] and meta['source_epoch'] == 3
+    model = copy.deepcopy(fpn_model)
+    load_checkpoint(model, str(dst), map_location='cpu', strict=True)
+    state = model.state_dict()
+    assert torch.equal(state['lspe.row_embedding.weight'], official_fpn['pe.0.col_embed.weight'])
+    assert torch.equal(state['neck.lateral_convs.1.conv.weight'],
+                       official_fpn['fpn.inner_blocks.1.weight'])
+    for line in ('mapped 1:1 (same shape): 630 (renamed 630, same name 0)',
+                 'reshaped:                0', 'dropped:                 18 geometry buffers',
+                 "model_state['bce.pos_weight'] (loss buffer)",
+                 "checkpoint['optimizer_state']", "checkpoint['wandb_run_id']", 'time: load'):
+        assert line in log, line
+
+
+def test_runner_load_from_converted(converted, tmp_path):
+    """What tools/train.py --cfg-options load_from=OUT.pth and tools/test.py OUT.pth do."""
+    dst, _ = converted
+    cfg = Config.fromfile(str(REPO_ROOT / OFFICIAL_CONFIGS['fpn']))
+    cfg.work_dir = str(tmp_path)
+    cfg.load_from = str(dst)
+    runner = Runner.from_cfg(cfg)
+    runner.load_or_resume()
+    expected = torch.load(dst, weights_only=True)['state_dict']
+    state = runner.model.state_dict()
+    assert state.keys() == expected.keys()
+    assert all(torch.equal(state[key], expected[key]) for key in expected)
+
+
+def test_paper_config_refuses_official_weights(converted):
+    dst, _ = converted
+    _, paper_model = _build(PAPER_FPN_CONFIG)
+    with pytest.raises(RuntimeError, match='hsdf-lane_r50-fpn_8xb4-24e_openlane-1000_official'):
+        load_checkpoint(paper_model, str(dst), map_location='cpu', strict=False)
+    proc = _run_tool(dst.parent / 'hsdflane_fpn.pth', dst.parent / 'x.pth', '--config',
+                     PAPER_FPN_CONFIG)
+    assert proc.returncode != 0 and 'model.lspe.geo_encoding' in proc.stderr
+    assert not (dst.parent / 'x.pth').exists()
+
+
+def test_rejects_non_official_checkpoints(official_fpn, fpn_model, tmp_path):
+    target = fpn_model.state_dict()
+    with pytest.raises(OfficialCheckpointError, match='mmengine checkpoint'):
+        split_official_checkpoint(dict(state_dict={}, meta={}))
+    with pytest.raises(OfficialCheckpointError, match='cannot tell'):
+        detect_official_arch(['backbone.conv1.weight', 'neck.fpn_convs.0.conv.weight'])
+    broken = dict(official_fpn)
+    broken['el.0.norm9.weight'] = broken.pop('el.0.norm3.weight')
+    broken['pe.0.row_embed.weight'] = torch.zeros(47, 128)
+    with pytest.raises(OfficialCheckpointError) as error:
+        convert_official_state_dict(broken, target, 'fpn')
+    message = str(error.value)
+    assert 'el.0.norm9.weight' in message and 'pe.0.row_embed.weight (47, 128)' in message
+    incomplete = {k: v for k, v in official_fpn.items() if not k.startswith('heatmap_head.')}
+    with pytest.raises(OfficialCheckpointError, match='heatmap_head.heatmap_conv.weight'):
+        convert_official_state_dict(incomplete, target, 'fpn')
+    src = tmp_path / 'base_keys_as_fpn.pth'
+    torch.save(dict(model_state={'model.bb.0.weight': torch.zeros(1)}), src)
+    proc = _run_tool(src, tmp_path / 'out.pth', '--arch', 'fpn')
+    assert proc.returncode != 0 and "official 'base' model" in proc.stderr
+    assert not (tmp_path / 'out.pth').exists()
+
+
+def test_geometry_buffers_compared(fpn_model):
+    reference = official_geometry_reference()
+    ours = official_geometry_buffers(fpn_model)
+    differences = compare_geometry_buffers(reference, ours)
+    assert set(differences) == set(reference) and max(differences.values()) < 1e-5
+    shifted = dict(reference, z_all=reference['z_all'] + 0.05)
+    with pytest.raises(ValueError, match="'z_all' differs"):
+        compare_geometry_buffers(shifted, ours)
+    indices = reference['valid_indices'].clone()
+    indices[5] += 1
+    with pytest.raises(ValueError, match="'valid_indices' differs"):
+        compare_geometry_buffers(dict(reference, valid_indices=indices), ours)
+    with pytest.raises(ValueError, match="'coord_valid' has shape"):
+        compare_geometry_buffers(dict(reference, coord_valid=reference['coord_valid'][:-1]),
+                                 ours)

@@ -1,0 +1,162 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Convert an official HSDF-Lane checkpoint into an mmengine checkpoint of this project.
+
+Examples:
+    python tools/model_converters/convert_official_hsdf_lane.py best.pth hsdf-lane_r50.pth
+    python tools/model_converters/convert_official_hsdf_lane.py fpn_best.pth out.pth --arch fpn
+
+The architecture is detected from the keys unless ``--arch`` is given. The target model is built
+from the architecture's ``*_official`` config (``--config`` to use another one that keeps the
+official switches), every official key is renamed to ours and checked against the model's
+state dict, the 18 official geometry buffers are compared with the config's geometry and
+dropped, and the loss buffer and the optimizer/scheduler entries are dropped and reported. The
+output holds ``state_dict`` and ``meta`` (source file, architecture, converter version) and loads
+into the config with no missing and no unexpected keys (``docs/official_checkpoints.md``).
+"""
+import argparse
+import hashlib
+import os.path as osp
+import sys
+import time
+
+REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
+if REPO_ROOT not in sys.path:
+    sys.path.insert(0, REPO_ROOT)
+
+import torch  # noqa: E402
+from mmengine.config import Config  # noqa: E402
+from mmengine.logging import print_log  # noqa: E402
+from mmengine.registry import init_default_scope  # noqa: E402
+from mmengine.runner.checkpoint import save_checkpoint  # noqa: E402
+
+from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (  # noqa: E402
+    ARCHS, CONVERTER_VERSION, OFFICIAL_CONFIGS, OfficialCheckpointError,
+    convert_official_state_dict, detect_official_arch, official_switch_differences,
+    split_official_checkpoint)
+from projects.HSDF_Lane.hsdf_lane.models.utils.official_geometry import (  # noqa: E402
+    compare_geometry_buffers, official_geometry_buffers)
+from projects.HSDF_Lane.hsdf_lane.registry import MODELS  # noqa: E402
+
+SWITCHES_FILE = 'configs/_base_/models/hsdf-lane_official-switches.py'
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description='Convert an official HSDF-Lane checkpoint')
+    parser.add_argument('src', help='official checkpoint (.pth written by the official training)')
+    parser.add_argument('dst', help='output mmengine checkpoint')
+    parser.add_argument('--arch', choices=ARCHS, help='official architecture (default: detect)')
+    parser.add_argument('--config', help='target config (default: the architecture\'s '
+                        '*_official config); it must keep the official switches')
+    parser.add_argument('--trust-checkpoint', action='store_true',
+                        help='load the source with weights_only=False if it holds more than '
+                        'tensors and plain containers (executes code stored in the file: only '
+                        'for files you trust)')
+    return parser.parse_args(argv)
+
+
+def load_source(path: str, trust: bool) -> dict:
+    """``torch.load`` on the CPU, tensors and plain containers only unless ``trust``."""
+    if not osp.isfile(path):
+        raise FileNotFoundError(f'official checkpoint not found: {path}')
+    try:
+        return torch.load(path, map_location='cpu', weights_only=not trust)
+    except Exception as error:  # the unpickler's error types vary across torch versions
+        if trust:
+            raise
+        raise RuntimeError(f'{path}: cannot be read with weights_only=True ({error}); pass '
+                           f'--trust-checkpoint if you trust the file') from error
+
+
+def build_target(config_path: str):
+    """The target config and model (official switches enforced)."""
+    import projects.HSDF_Lane.hsdf_lane  # noqa: F401  (registers the modules)
+    cfg = Config.fromfile(config_path)
+    switches = Config.fromfile(osp.join(REPO_ROOT, SWITCHES_FILE)).official_switches
+    differences = official_switch_differences(cfg.model, switches)
+    if differences:
+        raise OfficialCheckpointError(
+            f'{config_path} does not keep the official switches ({SWITCHES_FILE}), so it cannot '
+            f'hold official weights: {"; ".join(differences)}')
+    init_default_scope(cfg.get('default_scope', 'mmdet3d'))
+    return cfg, MODELS.build(cfg.model)
+
+
+def sha256(path: str) -> str:
+    digest = hashlib.sha256()
+    with open(path, 'rb') as handle:
+        for block in iter(lambda: handle.read(1 << 20), b''):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def convert(src: str, dst: str, arch: str = None, config: str = None,
+            trust: bool = False) -> dict:
+    """Convert ``src`` into ``dst``; return the report printed by :func:`main`."""
+    timings, start = {}, time.perf_counter()
+    checkpoint = load_source(src, trust)
+    official, dropped = split_official_checkpoint(checkpoint, source=src)
+    detected = detect_official_arch(list(official), source=src)
+    if arch is not None and arch != detected:
+        raise OfficialCheckpointError(f'{src}: --arch {arch} given, but the keys are those of '
+                                      f'the official {detected!r} model')
+    timings['load'] = time.perf_counter() - start
+    config = config or osp.join(REPO_ROOT, OFFICIAL_CONFIGS[detected])
+    _, model = build_target(config)
+    timings['build_model'] = time.perf_counter() - start - timings['load']
+    mapped_at = time.perf_counter()
+    state_dict, geometry, stats = convert_official_state_dict(official, model.state_dict(),
+                                                              detected, source=src)
+    geometry_diff = compare_geometry_buffers(geometry, official_geometry_buffers(model), src)
+    timings['map'] = time.perf_counter() - mapped_at
+    meta = dict(source=osp.basename(src), source_sha256=sha256(src), arch=detected,
+                config=osp.relpath(osp.abspath(config), REPO_ROOT),
+                converter='tools/model_converters/convert_official_hsdf_lane.py',
+                converter_version=CONVERTER_VERSION,
+                source_epoch=checkpoint.get('epoch') if isinstance(checkpoint, dict) else None,
+                dropped=sorted(geometry) + dropped)
+    saved_at = time.perf_counter()
+    save_checkpoint(dict(meta=meta, state_dict=state_dict), dst)
+    timings['save'] = time.perf_counter() - saved_at
+    timings['total'] = time.perf_counter() - start
+    return dict(meta=meta, stats=stats, official_keys=len(official),
+                converted_keys=len(state_dict), geometry_diff=geometry_diff, dropped=dropped,
+                timings=timings)
+
+
+def report(result: dict, dst: str) -> None:
+    """Print the mapping statistics and the timings."""
+    stats, meta = result['stats'], result['meta']
+    one_to_one = stats['same_name'] + stats['renamed']
+    max_diff = max(result['geometry_diff'].values(), default=0.0)
+    lines = [
+        f'official {meta["arch"]!r} checkpoint {meta["source"]}: {result["official_keys"]} '
+        f'model keys',
+        f'  mapped 1:1 (same shape): {one_to_one} (renamed {stats["renamed"]}, same name '
+        f'{stats["same_name"]})',
+        f'  reshaped:                {stats["reshaped"]}',
+        f'  dropped:                 {stats["geometry_buffers"]} geometry buffers (equal to '
+        f'the config\'s geometry, max difference {max_diff:.2g})',
+    ]
+    if stats['geometry_missing']:
+        lines.append(f'  geometry buffers absent (not compared): {stats["geometry_missing"]}')
+    lines += [f'  dropped:                 {entry}' for entry in result['dropped']]
+    timings = result['timings']
+    lines += [
+        f'wrote {dst}: {result["converted_keys"]} keys for {meta["config"]}',
+        'time: ' + ', '.join(f'{name} {seconds:.2f} s' for name, seconds in timings.items()),
+    ]
+    for line in lines:
+        print_log(line, logger='current')
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    try:
+        result = convert(args.src, args.dst, args.arch, args.config, args.trust_checkpoint)
+    except (OfficialCheckpointError, ValueError, RuntimeError, FileNotFoundError) as error:
+        sys.exit(f'error: {error}')
+    report(result, args.dst)
+
+
+if __name__ == '__main__':
+    main()
