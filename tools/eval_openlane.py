@@ -12,55 +12,36 @@ same relative paths; ``--test-list`` takes OpenLane's list format (one
 ``validation/segment-.../<timestamp>.jpg`` per line, relative to both roots). Without it every
 GT JSON is evaluated and every prediction must have a GT. The output JSON has F1, recall,
 precision, category_accuracy (fractions), x/z_error_close/far (metres), the raw sums
-(recall_tp, precision_tp, category_hits, gt_count, pred_count, match_count) and frames.
+(recall_tp, precision_tp, category_hits, gt_count, pred_count, match_count), frames and the
+fast-path report (``fallbacks``, ``branches``; see ``docs/evaluation.md``).
+
+Only the torch-free core (:mod:`projects.HSDF_Lane.hsdf_lane_core`) is imported: no torch,
+mmengine or mmdet3d, so the CLI and its workers start in a fraction of a second.
 """
 import argparse
-import json
-import math
 import os
 import os.path as osp
 import sys
-import types
 
 # One BLAS thread per process: the evaluation's matrices are tiny and every worker is a
 # process of its own (set before NumPy is imported).
 for _variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_variable, '1')
 
-_REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
+REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
+if REPO_ROOT not in sys.path:  # `python tools/x.py` puts tools/, not the root, on sys.path
+    sys.path.insert(0, REPO_ROOT)
 
-
-def _register_bare_packages() -> None:
-    """Make the plugin's evaluation core importable without its package ``__init__`` files.
-
-    Those register the models and import torch, mmengine and mmdet3d (about 4 s and 400 MB
-    per process), none of which the NumPy evaluation core needs. Registering the parent
-    packages as bare modules keeps this CLI and its worker processes light; ``functional``
-    too, so that only the OpenLane modules load (not the Apollo-Sim and height-map ones).
-    """
-    packages = ('projects', 'projects/HSDF_Lane', 'projects/HSDF_Lane/hsdf_lane',
-                'projects/HSDF_Lane/hsdf_lane/evaluation',
-                'projects/HSDF_Lane/hsdf_lane/evaluation/functional',
-                'projects/HSDF_Lane/hsdf_lane/structures')
-    for package in packages:
-        name = package.replace('/', '.')
-        if name not in sys.modules:
-            module = types.ModuleType(name)
-            module.__path__ = [osp.join(_REPO_ROOT, package)]
-            sys.modules[name] = module
-
-
-_register_bare_packages()
-
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional.openlane_dir_eval import (  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.cli_output import (  # noqa: E402
+    format_table, write_metrics_json)
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.fast_path import format_counts  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_dir_eval import (  # noqa: E402
     evaluate_openlane_dirs)
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional.openlane_gt_reader import (  # noqa: E402
-    JSON_DECODERS)
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional.openlane_protocol import (  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import (  # noqa: E402
     EVAL_MODES, OFFICIAL_MODE, OpenLaneInputError)
 
-TABLE_KEYS = ('F1', 'recall', 'precision', 'category_accuracy', 'x_error_close', 'x_error_far',
-              'z_error_close', 'z_error_far')
+RATE_KEYS = ('F1', 'recall', 'precision', 'category_accuracy')
+METRE_KEYS = ('x_error_close', 'x_error_far', 'z_error_close', 'z_error_far')
 COUNT_KEYS = ('recall_tp', 'precision_tp', 'category_hits', 'gt_count', 'pred_count', 'match_count',
               'frames')
 
@@ -69,50 +50,26 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--gt-dir', required=True, help='root of the GT JSON files')
     parser.add_argument('--pred-dir', required=True, help='root of the prediction JSON files')
-    parser.add_argument('--test-list', help='OpenLane list file (lines relative to the roots)')
+    parser.add_argument('--test-list',
+                        help='OpenLane list file (lines relative to the roots); selects the '
+                        'frames, e.g. the validation split or a scenario list')
     parser.add_argument('--mode',
                         choices=EVAL_MODES,
                         default=OFFICIAL_MODE,
                         help='official OpenLane kit (default) or the BEV-LaneDet/HeightLane/'
                         'HSDF-Lane variant of their papers')
-    parser.add_argument('--workers', type=int, default=1, help='worker processes')
+    parser.add_argument('--workers',
+                        type=int,
+                        default=1,
+                        help='worker processes (1: evaluate in this process)')
     parser.add_argument('--chunk-size',
                         type=int,
                         default=32,
                         help='frames read and scored together (one task of a worker)')
-    parser.add_argument('--json-decoder',
-                        choices=JSON_DECODERS,
-                        default='fast',
-                        help="GT decoder: 'fast' (msgspec on the visible points only) or "
-                        "'stdlib' (json; parses, and so validates, every value)")
     parser.add_argument('--per-frame', help='also write one JSON line per frame to this file')
     parser.add_argument('--no-progress', action='store_true', help='hide the progress bar')
     parser.add_argument('--out', required=True, help='output JSON file')
     return parser.parse_args(argv)
-
-
-def format_table(metrics: dict) -> str:
-    """The metrics as a two-column text table (rates in %, errors in metres)."""
-    rows = []
-    for key in TABLE_KEYS:
-        value = metrics[key]
-        if value is None:
-            text = '-'
-        elif key.endswith(('close', 'far')):
-            text = f'{value:.4f} m'
-        else:
-            text = f'{100 * value:.2f} %'
-        rows.append((key, text))
-    rows += [(key, str(metrics[key])) for key in COUNT_KEYS]
-    width = max(len(key) for key, _ in rows)
-    return '\n'.join(f'{key:<{width}}  {text}' for key, text in rows)
-
-
-def _json_ready(metrics: dict) -> dict:
-    return {
-        key: (None if isinstance(value, float) and not math.isfinite(value) else value)
-        for key, value in metrics.items()
-    }
 
 
 def main(argv=None) -> int:
@@ -120,6 +77,7 @@ def main(argv=None) -> int:
     per_frame = open(args.per_frame, 'w', encoding='utf-8') if args.per_frame else None
 
     def write_frame(frame, result):
+        import json  # only with --per-frame
         record = dict(frame=frame)
         for key, value in vars(result).items():
             record[key] = value.tolist() if hasattr(value, 'tolist') else value
@@ -131,11 +89,10 @@ def main(argv=None) -> int:
                                                args.test_list,
                                                mode=args.mode,
                                                workers=args.workers,
-                                               decoder=args.json_decoder,
                                                chunk_size=args.chunk_size,
                                                progress=not args.no_progress,
                                                on_frame=write_frame if per_frame else None)
-    except OpenLaneInputError as err:
+    except (OpenLaneInputError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
     finally:
@@ -146,12 +103,10 @@ def main(argv=None) -> int:
             f'note: {len(plan.ignored_predictions)} prediction files are not in '
             f'{args.test_list} and were ignored',
             file=sys.stderr)
-    metrics = dict(metrics, mode=args.mode)
-    print(format_table(metrics))
-    out_dir = osp.dirname(osp.abspath(args.out))
-    os.makedirs(out_dir, exist_ok=True)
-    with open(args.out, 'w', encoding='utf-8') as handle:
-        json.dump(_json_ready(metrics), handle, indent=2)
+    metrics = dict(metrics, mode=args.mode, fallbacks=plan.fallbacks, branches=plan.paths)
+    print(format_table(metrics, RATE_KEYS, METRE_KEYS, COUNT_KEYS))
+    print(format_counts(plan.fallbacks, plan.paths))
+    write_metrics_json(metrics, args.out)
     return 0
 
 

@@ -1,23 +1,31 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Benchmark ``tools/eval_openlane.py`` against the official kit's quoted cost.
+"""Benchmark ``tools/eval_openlane.py`` against the official OpenLane kit, side by side.
 
-Writes an OpenLane-sized synthetic set (DATA_AND_EVALUATION.md 1.2: about 280 KB of GT JSON
-per frame, lanes of 500-1800 points in the Waymo camera frame running far beyond the visible
+Writes an OpenLane-sized synthetic set (``docs/evaluation.md``: about 280 KB of GT JSON per
+frame, lanes of 500-1800 points in the Waymo camera frame running far beyond the visible
 range, 17-29 % of the points visible, ``uv`` sampled separately) plus official-format
 predictions, then runs the CLI end to end (a fresh process, JSON files on disk) with 1 and 2
 workers, ``--repeats`` times each, and reports the best and the median wall time, the median
-CPU time of all its processes (less sensitive than wall time to other load on the machine),
-the speed-up over the official kit and the peak resident memory of the process tree (from
-one more run, sampled every 5 ms so that the sampling does not slow the timed runs). Every
-setting must give the same metrics.
+CPU time of all its processes (less sensitive than wall time to other load on the machine)
+and the peak resident memory of the process tree (from one more run, sampled every 5 ms so
+that the sampling does not slow the timed runs). Every setting must give the same metrics.
 
-The official kit could not be run here; its figures are quoted from DATA_AND_EVALUATION.md
-3.1 (2-core machine, single process) and labelled as such.
+The speed-up is over the official kit **measured in the same run** when ``--kit DIR`` names a
+checkout of the kit's ``lane3d`` folder (``eval_3D_lane.py`` and ``utils/``; it is run
+unmodified in a fresh process, ``LaneEval.bench_one_submit`` on the same files, and its
+metrics must equal ours). Without ``--kit`` the kit's figures quoted in ``docs/evaluation.md``
+are used and every line says "quoted". ortools >= 9.8 dropped the ``pywrapgraph`` module the
+kit imports; the runner then registers one whose ``SimpleMinCostFlow`` is the current class
+with the old method names bound to the same C++ methods (no extra Python call per arc).
+
+``--baseline PATH`` also times another checkout's ``tools/eval_openlane.py`` (before / after
+a change, interleaved in one run). ``--no-enumeration`` also times the CLI with the enumeration of small tied assignments turned
+off (every tied frame goes to OR-Tools), to measure what that shortcut is worth.
 
 Example::
 
     python tools/benchmarks/benchmark_openlane_eval.py --frames 200 1000 --workers 1 2 \\
-        --repeats 5
+        --repeats 5 --kit /tmp/kit/eval/LANE_evaluation/lane3d
 """
 import argparse
 import json
@@ -29,17 +37,17 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Tuple
+from typing import NamedTuple, Tuple
 
 import numpy as np
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 sys.path.insert(0, REPO_ROOT)
 
-from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import (  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.camera_frames import (  # noqa: E402
     ground_to_openlane_lane, openlane_lane_to_ground)
 
-#: Official kit, QUOTED from DATA_AND_EVALUATION.md 3.1 (not measured by this script).
+#: Official kit, QUOTED (docs/evaluation.md, 2-core machine); used only without --kit.
 KIT_QUOTED = {
     200: dict(seconds=(2.6, 2.9), gt_mb=55),
     1000: dict(seconds=(14.0, 17.0), gt_mb=279, peak_rss_mb=818)
@@ -145,27 +153,74 @@ def _tree_rss_kb(pid: int) -> int:
     return total
 
 
-def cli_command(root: str, workers: int, decoder: str, out: str) -> list:
-    """The CLI call that evaluates the set under ``root``."""
-    return [
-        sys.executable,
-        osp.join(REPO_ROOT, 'tools', 'eval_openlane.py'), '--gt-dir',
-        osp.join(root, 'gt'), '--pred-dir',
-        osp.join(root, 'pred'), '--test-list',
-        osp.join(root, 'test_list.txt'), '--workers',
-        str(workers), '--json-decoder', decoder, '--no-progress', '--out', out
+#: Runs the official kit in a fresh process: argv = kit dir, GT root, prediction root, list.
+KIT_RUNNER = r"""
+import argparse, json, sys, types
+kit, gt_dir, pred_dir, test_list = sys.argv[1:5]
+sys.path.insert(0, kit)
+try:
+    from ortools.graph import pywrapgraph
+except ImportError:  # ortools >= 9.8: the same solver under its current names
+    import ortools.graph
+    from ortools.graph.python.min_cost_flow import SimpleMinCostFlow as Current
+    class SimpleMinCostFlow(Current):
+        AddArcWithCapacityAndUnitCost = Current.add_arc_with_capacity_and_unit_cost
+        SetNodeSupply = Current.set_node_supply
+        Solve = Current.solve
+        NumArcs = Current.num_arcs
+        Tail = Current.tail
+        Head = Current.head
+        Flow = Current.flow
+        UnitCost = Current.unit_cost
+        OptimalCost = Current.optimal_cost
+    pywrapgraph = types.ModuleType('ortools.graph.pywrapgraph')
+    pywrapgraph.SimpleMinCostFlow = SimpleMinCostFlow
+    sys.modules['ortools.graph.pywrapgraph'] = ortools.graph.pywrapgraph = pywrapgraph
+from eval_3D_lane import LaneEval
+evaluator = LaneEval(argparse.Namespace(dataset_dir=gt_dir, pred_dir=pred_dir,
+                                        test_list=test_list))
+evaluator.dataset_name = 'openlane'  # read by bench() but never set by the kit
+stats = evaluator.bench_one_submit(pred_dir + '/', gt_dir + '/', test_list)
+print('KIT_STATS ' + json.dumps([float(value) for value in stats]))
+"""
+KIT_KEYS = ('F1', 'recall', 'precision', 'category_accuracy', 'x_error_close', 'x_error_far',
+            'z_error_close', 'z_error_far', 'recall_tp', 'precision_tp', 'category_hits',
+            'gt_count', 'pred_count', 'match_count')
+#: Our CLI with the enumeration of small tied assignments turned off (all ties to OR-Tools).
+NO_ENUMERATION = ('import runpy, sys; '
+                  'from projects.HSDF_Lane.hsdf_lane_core.evaluation import lane_matching; '
+                  'lane_matching.MAX_ENUMERATED_ASSIGNMENTS = 0; '
+                  'sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name="__main__")')
+
+
+def cli_command(root: str, workers: int, out: str, enumeration: bool = True,
+                script: str = osp.join(REPO_ROOT, 'tools', 'eval_openlane.py')) -> list:
+    """The CLI call (``script``: this checkout's or a baseline's) that evaluates ``root``."""
+    prefix = [sys.executable, script] if enumeration else [sys.executable, '-c',
+                                                            NO_ENUMERATION, script]
+    return prefix + [
+        '--gt-dir', osp.join(root, 'gt'), '--pred-dir', osp.join(root, 'pred'), '--test-list',
+        osp.join(root, 'test_list.txt'), '--workers', str(workers), '--no-progress', '--out', out
     ]
 
 
-def time_cli(command: list) -> Tuple[float, float]:
-    """Wall time and CPU time (user + system, all processes of the run) of one CLI run in
-    seconds; a fresh process, nothing else measured."""
+def kit_command(kit_dir: str, root: str) -> list:
+    """The official kit's evaluation of the set under ``root`` (see :data:`KIT_RUNNER`)."""
+    return [sys.executable, '-c', KIT_RUNNER, osp.abspath(kit_dir), osp.join(root, 'gt'),
+            osp.join(root, 'pred'), osp.join(root, 'test_list.txt')]
+
+
+def time_cli(command: list) -> Tuple[float, float, str]:
+    """Wall time and CPU time (user + system, all processes of the run) of one run in
+    seconds, and its stdout; a fresh process, nothing else measured."""
+    env = dict(os.environ, PYTHONPATH=REPO_ROOT)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run(command, stdout=subprocess.DEVNULL, check=True)
+    done = subprocess.run(command, stdout=subprocess.PIPE, text=True, check=True, env=env)
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), \
+        done.stdout
 
 
 #: What every run of the CLI pays before reading a file: the interpreter and the libraries the
@@ -189,8 +244,9 @@ def startup_floor_seconds(repeats: int) -> Tuple[float, float]:
 
 
 def peak_rss_mb(command: list) -> float:
-    """Peak resident memory of the CLI's process tree (sampled every 5 ms) in MB."""
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL)
+    """Peak resident memory of the process tree (sampled every 5 ms) in MB."""
+    env = dict(os.environ, PYTHONPATH=REPO_ROOT)
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, env=env)
     peak = 0
     while process.poll() is None:
         peak = max(peak, _tree_rss_kb(process.pid))
@@ -206,67 +262,124 @@ def _gt_megabytes(root: str) -> float:
         for f in files) / 1e6
 
 
+class KitFigure(NamedTuple):
+    """The kit's time for a set (seconds; low/high of a quoted range), memory and origin."""
+
+    seconds: Tuple[float, float]
+    peak_mb: float
+    label: str
+
+
+def measure_kit(kit_dir: str, root: str, repeats: int, ours: dict) -> KitFigure:
+    """Time the official kit on the set (best of ``repeats``) and check its metrics = ours."""
+    runs = [time_cli(kit_command(kit_dir, root)) for _ in range(repeats)]
+    line = next(line for line in runs[0][2].splitlines() if line.startswith('KIT_STATS '))
+    stats = dict(zip(KIT_KEYS, json.loads(line[len('KIT_STATS '):])))
+    for key, value in stats.items():
+        if abs(value - ours[key]) > 1e-9:
+            raise RuntimeError(f'{root}: kit {key} {value} != ours {ours[key]}')
+    best = min(run[0] for run in runs)
+    return KitFigure((best, best), peak_rss_mb(kit_command(kit_dir, root)),
+                     f'measured here, best of {repeats}')
+
+
+def quoted_kit(num_frames: int) -> KitFigure:
+    quoted = KIT_QUOTED.get(num_frames)
+    if quoted is None:
+        return KitFigure((float('nan'), ) * 2, float('nan'), 'no kit figure')
+    return KitFigure(quoted['seconds'], quoted.get('peak_rss_mb', float('nan')),
+                     'QUOTED (docs/evaluation.md), not measured')
+
+
+def time_setting(root: str, workers: int, repeats: int, enumeration: bool,
+                 script: str) -> dict:
+    """Best / median wall, median CPU, peak memory and metrics of one CLI setting."""
+    out = osp.join(root, f'metrics_{workers}_{int(enumeration)}_{abs(hash(script))}.json')
+    command = cli_command(root, workers, out, enumeration, script)
+    runs = [time_cli(command) for _ in range(repeats)]
+    with open(out) as handle:
+        metrics = json.load(handle)
+    return dict(best=min(run[0] for run in runs),
+                median=statistics.median(run[0] for run in runs),
+                cpu=statistics.median(run[1] for run in runs),
+                peak=peak_rss_mb(command),
+                metrics=metrics)
+
+
+def _row(num_frames: int, size: float, label: str, timing: dict, kit: KitFigure) -> str:
+    low, high = kit.seconds
+    speed = (f'{low / timing["best"]:>6.1f}x' if low == high else
+             f'{low / timing["best"]:.1f}-{high / timing["best"]:.1f}x')
+    return (f'{num_frames:>6} {size:>6.0f} {label:>16} {timing["best"]:>7.3f} '
+            f'{timing["median"]:>8.3f} {timing["cpu"]:>6.3f} {speed:>12} '
+            f'{timing["peak"]:>8.0f} {timing["peak"] / kit.peak_mb:>9.2f}')
+
+
+def bench_set(args, work_dir: str, num_frames: int) -> list:
+    """All rows of one set size: our settings, then the kit."""
+    root = osp.join(work_dir, f'frames_{num_frames}')
+    if not osp.isfile(osp.join(root, 'test_list.txt')):
+        write_set(root, num_frames)
+    size = _gt_megabytes(root)
+    ours = osp.join(REPO_ROOT, 'tools', 'eval_openlane.py')
+    settings = [(workers, True, ours) for workers in args.workers]
+    settings += [(w, False, ours) for w in args.workers] if args.no_enumeration else []
+    settings += [(w, True, args.baseline) for w in args.workers] if args.baseline else []
+    timings, reference = {}, None
+    for workers, enumeration, script in settings:
+        timing = time_setting(root, workers, args.repeats, enumeration, script)
+        metrics = {key: timing['metrics'][key] for key in KIT_KEYS + ('frames', )}
+        reference = reference or metrics
+        if metrics != reference:
+            raise RuntimeError(f'{num_frames} frames, {workers} workers, enumeration '
+                               f'{enumeration}, {script}: metrics differ from the first setting')
+        timings[(workers, enumeration, script)] = timing
+    kit = (measure_kit(args.kit, root, args.kit_repeats, reference)
+           if args.kit else quoted_kit(num_frames))
+    rows = [
+        _row(num_frames, size, ('baseline ' if script != ours else '') +
+             f'{workers} worker{"s" * (workers > 1)}' + ('' if enumeration else ' no-enum'),
+             timing, kit) for (workers, enumeration, script), timing in timings.items()
+    ]
+    branches = timings[settings[0]]['metrics'].get('branches', {})
+    rows.append(f'{"":>6} official kit ({kit.label}): {kit.seconds[0]:.2f}'
+                f'{"" if kit.seconds[0] == kit.seconds[1] else f"-{kit.seconds[1]:.2f}"} s, '
+                f'peak {kit.peak_mb:.0f} MB; F1 of this set {reference["F1"]:.4f}; '
+                f'branches {branches}')
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--frames', type=int, nargs='+', default=[200, 1000])
     parser.add_argument('--workers', type=int, nargs='+', default=[1, 2])
-    parser.add_argument('--decoders', nargs='+', default=['fast'], help="'fast' and/or 'stdlib'")
     parser.add_argument('--repeats', type=int, default=5, help='timed runs per setting')
+    parser.add_argument('--kit', help="the official kit's lane3d folder (eval_3D_lane.py)")
+    parser.add_argument('--kit-repeats', type=int, default=1, help='timed runs of the kit')
+    parser.add_argument('--no-enumeration',
+                        action='store_true',
+                        help='also time the CLI without the tied-assignment enumeration')
+    parser.add_argument('--baseline',
+                        help="another checkout's tools/eval_openlane.py, timed alongside")
     parser.add_argument('--work-dir', help='where to write the sets (default: a temp dir)')
     args = parser.parse_args()
     work_dir = args.work_dir or tempfile.mkdtemp(prefix='openlane_bench_')
     print(f'work dir: {work_dir}')
-    print('official kit figures are QUOTED from DATA_AND_EVALUATION.md 3.1 (2-core machine, '
-          'single process), not measured here; speed-up = quoted kit time / our time')
-    header = (f'{"frames":>6} {"GT MB":>6} {"decoder":>7} {"workers":>7} {"best s":>7} '
-              f'{"median s":>8} {"CPU s":>6} {"speed-up best":>13} {"speed-up median":>15} '
-              f'{"peak RSS MB":>11} {"RSS / kit":>9}')
+    print('speed-up = kit time / our best time; kit ' +
+          ('measured in this run on the same files' if args.kit else
+           'figures QUOTED from docs/evaluation.md (no --kit given), not measured'))
+    header = (f'{"frames":>6} {"GT MB":>6} {"setting":>16} {"best s":>7} {"median s":>8} '
+              f'{"CPU s":>6} {"speed-up":>12} {"peak MB":>8} {"RSS / kit":>9}')
     bare, floor = startup_floor_seconds(max(args.repeats, 5))
-    fastest_kit = KIT_QUOTED[200]['seconds'][0]
-    print(f'start-up floor (best of {max(args.repeats, 5)}): bare interpreter {bare:.3f} s, '
-          f'interpreter + "{STARTUP_FLOOR}" {floor:.3f} s; a 20x goal on the kit\'s '
-          f'{fastest_kit} s for 200 frames allows {fastest_kit / 20:.3f} s in all')
     rows = []
     print(header)
     for num_frames in args.frames:
-        root = osp.join(work_dir, f'frames_{num_frames}')
-        if not osp.isfile(osp.join(root, 'test_list.txt')):
-            write_set(root, num_frames)
-        size = _gt_megabytes(root)
-        quoted = KIT_QUOTED.get(num_frames, {})
-        reference = None
-        for decoder in args.decoders:
-            for workers in args.workers:
-                out = osp.join(root, f'metrics_{workers}_{decoder}.json')
-                command = cli_command(root, workers, decoder, out)
-                runs = [time_cli(command) for _ in range(args.repeats)]
-                best, median = min(run[0] for run in runs), statistics.median(run[0]
-                                                                              for run in runs)
-                cpu = statistics.median(run[1] for run in runs)
-                peak = peak_rss_mb(command)
-                with open(out) as handle:
-                    metrics = json.load(handle)
-                reference = reference or metrics
-                if metrics != reference:
-                    raise RuntimeError(f'{num_frames} frames, decoder {decoder}, {workers} '
-                                       'workers: metrics differ from the first setting')
-                fast_kit, slow_kit = quoted.get('seconds', (float('nan'), ) * 2)
-                kit_rss = quoted.get('peak_rss_mb', float('nan'))
-                rows.append(f'{num_frames:>6} {size:>6.0f} {decoder:>7} {workers:>7} '
-                            f'{best:>7.3f} {median:>8.3f} {cpu:>6.3f} '
-                            f'{fast_kit / best:>6.1f}-{slow_kit / best:<5.1f}x '
-                            f'{fast_kit / median:>7.1f}-{slow_kit / median:<5.1f}x '
-                            f'{peak:>11.0f} {peak / kit_rss:>9.2f}')
-                print(rows[-1], flush=True)
-        if quoted:
-            memory = f', peak {quoted["peak_rss_mb"]} MB' if 'peak_rss_mb' in quoted else ''
-            low, high = quoted['seconds']
-            print(
-                f'{"":>6} official kit (quoted): {low}-{high} s on {quoted["gt_mb"]} MB{memory}; '
-                f'F1 of this set {reference["F1"]:.4f}',
-                flush=True)
+        for row in bench_set(args, work_dir, num_frames):
+            rows.append(row)
+            print(row, flush=True)
     print(f'\n{header}\n' + '\n'.join(rows))
-    print(f'start-up floor: {floor:.3f} s (bare interpreter {bare:.3f} s)')
+    print(f'start-up floor (best of {max(args.repeats, 5)}): interpreter + "{STARTUP_FLOOR}" '
+          f'{floor:.3f} s (bare interpreter {bare:.3f} s)')
 
 
 if __name__ == '__main__':

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (
     OpenLaneAccumulator, OpenLaneInputError, apollo_average_precision, evaluate_apollo_frame,
     evaluate_apollo_frame_thresholds, evaluate_frame, summarize_apollo)
 

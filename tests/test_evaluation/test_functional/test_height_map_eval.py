@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (height_map_error_sums,
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (height_map_error_sums,
                                                                 summarize_height_map_sums)
 
 

@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import lane_matching
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import lane_matching
 
 ORTOOLS = lane_matching._solve_min_cost_flow
 

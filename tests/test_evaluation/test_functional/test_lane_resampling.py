@@ -3,7 +3,7 @@
 import numpy as np
 from scipy.interpolate import interp1d
 
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import lane_resampling, resample_lanes_in_y
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import lane_resampling, resample_lanes_in_y
 
 Y_SAMPLES = np.linspace(3, 103, 100, endpoint=False)
 

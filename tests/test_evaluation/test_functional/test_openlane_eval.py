@@ -7,7 +7,7 @@ is visible at the 98 samples y = 3..100 (samples 101 and 102 lie beyond its last
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (LaneGroups, OpenLaneAccumulator,
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (LaneGroups, OpenLaneAccumulator,
                                                                 OpenLaneInputError, evaluate_frame,
                                                                 evaluate_frame_batch,
                                                                 min_cost_lane_assignment)

@@ -1,13 +1,13 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""The fast GT decoder returns exactly what ``json.loads`` gives, or falls back to it."""
+"""The GT reader returns bit for bit what ``json.loads`` + the kit's selection give."""
 import json
 
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (OpenLaneInputError,
-                                                                openlane_gt_reader,
-                                                                read_openlane_gt)
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import fast_path
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_gt_reader import read_openlane_gt
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import OpenLaneInputError
 
 
 def make_gt(visibility_patterns, rng, decimals=None):
@@ -33,38 +33,65 @@ def make_gt(visibility_patterns, rng, decimals=None):
                 file_path='validation/segment-0/100.jpg')
 
 
-def assert_same(fast, stdlib):
-    assert fast.file_path == stdlib.file_path
-    for ours, theirs in zip(fast[1:], stdlib[1:]):
+def reference(content: bytes):
+    """What the kit keeps, computed with ``json`` and NumPy (an independent decoder)."""
+    data = json.loads(content)
+    xyz, counts, visibility = [np.zeros((3, 0))], [], [np.zeros(0)]
+    for lane in data['lane_lines']:
+        vis = np.asarray(lane['visibility'], dtype=np.float64)
+        points = np.asarray(lane['xyz'], dtype=np.float64).reshape(3, -1)
+        xyz.append(points[:, vis > 0])
+        visibility.append(vis[vis > 0])
+        counts.append(int(np.count_nonzero(vis > 0)))
+    return (data['file_path'], np.asarray(data['extrinsic'], dtype=np.float64),
+            np.concatenate(xyz, axis=1), np.array(counts, dtype=np.int64),
+            np.concatenate(visibility),
+            np.array([lane['category'] for lane in data['lane_lines']], dtype=np.int64))
+
+
+def assert_same(record, expected):
+    assert record.file_path == expected[0]
+    for ours, theirs in zip(record[1:], expected[1:]):
         assert ours.shape == theirs.shape and ours.dtype == theirs.dtype
-        assert np.array_equal(ours.view(np.uint8), theirs.view(np.uint8))
+        assert np.array_equal(np.ascontiguousarray(ours).view(np.uint8),
+                              np.ascontiguousarray(theirs).view(np.uint8))
 
 
-# Visible prefixes (OpenLane's layout), a lane without visible points, an empty lane.
-PREFIXES = [[1] * 30 + [0] * 70, [0] * 12, [], [1] * 40, [1] * 7 + [0]]
-# Visibility with gaps and values other than 0 / 1.
-GAPS = [[0] * 10 + [1] * 5 + [0] * 20 + [1] * 15, [0.0, 0.5, 1.0, 0.0, 1.0]]
+# Visible prefixes (OpenLane's layout), a lane without visible points, an empty lane, gaps.
+PREFIXES = [[1] * 30 + [0] * 70, [0] * 12, [], [1] * 40, [1] * 7 + [0],
+            [0] * 10 + [1] * 5 + [0] * 20 + [1] * 15]
+NON_BINARY = [[0.0, 0.5, 1.0, 0.0, 1.0]]
 
 
-@pytest.mark.parametrize('patterns', [PREFIXES, GAPS, PREFIXES + GAPS])
 @pytest.mark.parametrize('dump', [dict(separators=(',', ':')), dict(), dict(indent=2)])
-def test_fast_reader_equals_stdlib_and_takes_the_fast_path(patterns, dump):
-    content = json.dumps(make_gt(patterns, np.random.default_rng(0)), **dump).encode()
-    fast = openlane_gt_reader._decode_fast(content)  # raises _NotFastPath if it would fall back
-    assert_same(fast, read_openlane_gt(content, 'a.json', 'stdlib'))
-    assert_same(read_openlane_gt(content, 'a.json', 'fast'), fast)
-    expected = [int(np.count_nonzero(np.array(p) > 0)) for p in patterns]
-    assert fast.counts.tolist() == expected and fast.xyz.shape == (3, sum(expected))
+def test_binary_visibility_takes_the_fast_path_in_every_layout(dump):
+    content = json.dumps(make_gt(PREFIXES, np.random.default_rng(0)), **dump).encode()
+    record = read_openlane_gt(content, 'a.json')  # strict mode: a fallback would raise
+    assert_same(record, reference(content))
+    assert record.counts.tolist() == [30, 0, 0, 40, 7, 20]
 
 
-def test_a_short_prefix_guess_is_decoded_again():
-    # Narrow tokens first, wide ones after: the guess from the mean width falls short.
+def test_non_binary_visibility_is_decoded_and_counted(monkeypatch):
+    content = json.dumps(make_gt(PREFIXES[:2] + NON_BINARY, np.random.default_rng(0))).encode()
+    with pytest.raises(fast_path.FastPathFallback, match='gt_visibility_not_binary'):
+        read_openlane_gt(content, 'a.json')
+    monkeypatch.delenv(fast_path.STRICT_ENV, raising=False)
+    fast_path.take_counts()
+    assert_same(read_openlane_gt(content, 'a.json'), reference(content))
+    assert fast_path.take_counts()[0] == {'gt_visibility_not_binary': 1}
+
+
+def test_a_short_prefix_guess_is_decoded_again_and_counted(monkeypatch):
+    # Wide tokens first, narrow ones after: the guess from the mean width falls short.
+    monkeypatch.delenv(fast_path.STRICT_ENV, raising=False)
     gt = make_gt([[1] * 60 + [0] * 60], np.random.default_rng(1))
-    gt['lane_lines'][0]['xyz'][0] = [1.0] * 60 + [-123.4567890123] * 60
+    gt['lane_lines'][0]['xyz'][0] = [-123.4567890123] * 60 + [1.0] * 60
     content = json.dumps(gt).encode()
-    fast = openlane_gt_reader._decode_fast(content)
-    assert_same(fast, read_openlane_gt(content, 'b.json', 'stdlib'))
-    np.testing.assert_array_equal(fast.xyz[0], np.ones(60))
+    fast_path.take_counts()
+    record = read_openlane_gt(content, 'b.json')
+    assert fast_path.take_counts()[0] == {'gt_prefix_guess_short': 1}
+    assert_same(record, reference(content))
+    np.testing.assert_array_equal(record.xyz[0], np.full(60, -123.4567890123))
 
 
 def test_full_precision_numbers_are_correctly_rounded():
@@ -77,9 +104,9 @@ def test_full_precision_numbers_are_correctly_rounded():
     gt = make_gt([[1] * 3000], rng)
     gt['lane_lines'][0]['xyz'] = values.tolist()
     content = json.dumps(gt).encode()
-    fast = openlane_gt_reader._decode_fast(content)
-    assert np.array_equal(fast.xyz.view(np.uint64), values.view(np.uint64))
-    assert_same(fast, read_openlane_gt(content, 'd.json', 'stdlib'))
+    record = read_openlane_gt(content, 'd.json')
+    assert np.array_equal(record.xyz.view(np.uint64), values.view(np.uint64))
+    assert_same(record, reference(content))
 
 
 @pytest.mark.parametrize(
@@ -88,48 +115,51 @@ def test_full_precision_numbers_are_correctly_rounded():
         lambda s: s.replace('"validation/', '"valid\\u0061tion/'),  # escapes outside arrays
         lambda s: s.replace('"xyz":[[4.0', '"xyz":[[4e0'),  # exponent
         lambda s: s.replace('"uv":[[', '"uv":[["a]",', 1),  # strings inside skipped arrays
-        lambda s: s.replace('"visibility":[1.0,', '"visibility":[true,', 1),
-        lambda s: s.replace('"xyz":[[4.0', '"xyz":[[true', 1),
-        lambda s: s.replace('"category":1', '"category":1.0', 1),
-        lambda s: s.replace('"extrinsic":[[1.0', '"extrinsic":[[1.0,2.0', 1),
         lambda s: s.replace('"file_path":"validation', '"file_path":"a\\"xyz\\": [1]\\"validation',
                             1),  # a lane-array key inside a string
         lambda s: s.replace('{"extrinsic"', '{"a\\"xyz": [1], "extrinsic"', 1),  # ... in a key
     ])
-def test_unusual_files_decode_like_stdlib(edit):
+def test_unusual_but_valid_files_read_like_json(edit):
     content = edit(
-        json.dumps(make_gt(GAPS[:1] + PREFIXES[:1], np.random.default_rng(1), decimals=3),
+        json.dumps(make_gt(PREFIXES[:1], np.random.default_rng(1), decimals=3),
                    separators=(',', ':'))).encode()
-    try:
-        expected = read_openlane_gt(content, 'b.json', 'stdlib')
-    except OpenLaneInputError as err:
-        with pytest.raises(OpenLaneInputError) as fast_err:
-            read_openlane_gt(content, 'b.json', 'fast')
-        assert str(fast_err.value) == str(err)
-    else:
-        assert_same(read_openlane_gt(content, 'b.json', 'fast'), expected)
+    assert_same(read_openlane_gt(content, 'b.json'), reference(content))
 
 
-@pytest.mark.parametrize('decoder', ['fast', 'stdlib'])
-def test_malformed_gt_raises_naming_file_and_field(decoder):
-    good = json.dumps(make_gt(PREFIXES[:1], np.random.default_rng(2)), separators=(',', ':'))
-    with pytest.raises(OpenLaneInputError, match='c.json: malformed JSON'):
-        read_openlane_gt(good[:-40].encode(), 'c.json', decoder)
-    bad_shape = json.loads(good)
-    bad_shape['lane_lines'][0]['visibility'].append(1.0)
-    with pytest.raises(OpenLaneInputError, match=r'c.json: lane_lines\[0\] xyz must be \[3, n\]'):
-        read_openlane_gt(json.dumps(bad_shape).encode(), 'c.json', decoder)
-    two_rows = json.loads(good)
-    del two_rows['lane_lines'][0]['xyz'][2]
-    with pytest.raises(OpenLaneInputError, match=r'lane_lines\[0\] xyz must be \[3, n\]'):
-        read_openlane_gt(json.dumps(two_rows).encode(), 'c.json', decoder)
-    no_extrinsic = json.loads(good)
-    del no_extrinsic['extrinsic']
-    with pytest.raises(OpenLaneInputError, match='c.json: missing field "extrinsic"'):
-        read_openlane_gt(json.dumps(no_extrinsic).encode(), 'c.json', decoder)
-    bad_category = json.loads(good)
-    bad_category['lane_lines'][0]['category'] = 'curb'
-    with pytest.raises(OpenLaneInputError, match='"category" must be an integer'):
-        read_openlane_gt(json.dumps(bad_category).encode(), 'c.json', decoder)
-    with pytest.raises(ValueError, match='decoder must be one of'):
-        read_openlane_gt(good.encode(), 'c.json', 'orjson')
+@pytest.mark.parametrize('edit,message', [
+    (lambda s: s[:-40], r'c\.json: (JSON is malformed|Input data was truncated)'),
+    (lambda s: s.replace('"visibility":[1.0,', '"visibility":[true,', 1),
+     r'c\.json: lane_lines\[0\]\.visibility: Expected `float`, got `bool`'),
+    (lambda s: s.replace('"xyz":[[4.0', '"xyz":[[true', 1),
+     r'c\.json: lane_lines\[0\]\.xyz must be \[3, n\] plain numbers'),
+    (lambda s: s.replace('"xyz":[[4.0', '"xyz":[["4.0"', 1), r'lane_lines\[0\]\.xyz must be'),
+    (lambda s: s.replace('"xyz":[[4.0', '"xyz":[[[4.0]', 1), r'lane_lines\[0\]\.xyz must be'),
+    (lambda s: s.replace('"visibility":[1.0', '"visibility":5,"v":[1.0', 1),
+     r'lane_lines\[0\]\.visibility must be an array of numbers'),
+    (lambda s: s.replace('"category":1', '"category":1.0', 1),
+     r'c\.json: Expected `int`, got `float` - at `\$\.lane_lines\[0\]\.category`'),
+    (lambda s: s.replace('"category":1', '"category":"curb"', 1), r'lane_lines\[0\]\.category'),
+    (lambda s: s.replace('"extrinsic":[[1.0', '"extrinsic":[[1.0,2.0', 1),
+     r'c\.json: .* at `\$\.extrinsic\[0\]`'),
+    (lambda s: s.replace('"extrinsic"', '"extrinsics"', 1),
+     r'c\.json: Object missing required field `extrinsic`'),
+])
+def test_malformed_gt_raises_naming_file_and_field(edit, message):
+    good = json.dumps(make_gt(PREFIXES[:1], np.random.default_rng(2), decimals=3),
+                      separators=(',', ':'))
+    with pytest.raises(OpenLaneInputError, match=message):
+        read_openlane_gt(edit(good).encode(), 'c.json')
+
+
+@pytest.mark.parametrize('change,numbers', [('append', 31), ('delete', 29)])
+def test_rows_must_match_the_visibility_length(change, numbers):
+    gt = make_gt([[1] * 30], np.random.default_rng(2))
+    row = gt['lane_lines'][0]['xyz'][2]
+    row.append(1.0) if change == 'append' else row.pop()
+    with pytest.raises(OpenLaneInputError,
+                       match=rf'lane_lines\[0\]\.xyz must be \[3, n\] with n = '
+                       rf'len\(visibility\) = 30, got a row of {numbers} numbers'):
+        read_openlane_gt(json.dumps(gt).encode(), 'c.json')
+    del gt['lane_lines'][0]['xyz'][2]
+    with pytest.raises(OpenLaneInputError, match=r'lane_lines\[0\]\.xyz must be \[3, n\]'):
+        read_openlane_gt(json.dumps(gt).encode(), 'c.json')

@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (OpenLaneInputError,
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (OpenLaneInputError,
                                                                 evaluate_openlane_dirs, frame_key,
                                                                 load_gt_frame, load_pred_frame,
                                                                 parse_pred_frame, plan_dir_eval,
                                                                 read_frame_list, write_pred_frame)
-from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import ground_to_openlane_lane
+from projects.HSDF_Lane.hsdf_lane_core.camera_frames import ground_to_openlane_lane
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 EXTRINSIC = np.array([[1.0, 0.0, 0.0, 1.5], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 2.0],
@@ -123,9 +123,14 @@ def test_list_files_are_validated(tmp_path):
     listed = tmp_path / 'a.txt'
     listed.write_text('validation/s/1.jpg\n\nvalidation/s/2.jpg\n')
     assert read_frame_list(str(listed)) == ['validation/s/1.jpg', 'validation/s/2.jpg']
-    listed.write_text('validation/s/1.jpg\nvalidation/s/1.json\n')
-    with pytest.raises(OpenLaneInputError, match='already listed on line 1'):
+    listed.write_text('validation/s/1.jpg\n./validation/s/1.jpg\n')
+    with pytest.raises(OpenLaneInputError, match='a.txt:2: .* already listed on line 1'):
         read_frame_list(str(listed))
+    for line in ('validation/s/1.json', 'segment/1.jpg'):
+        listed.write_text(f'validation/s/0.jpg\n{line}\n')
+        with pytest.raises(OpenLaneInputError,
+                           match=r'a.txt:2: expected "<split>/<segment>/<ts>.jpg"'):
+            read_frame_list(str(listed))
     listed.write_text('/abs/validation/s/1.jpg\n')
     with pytest.raises(OpenLaneInputError, match='relative'):
         read_frame_list(str(listed))
@@ -182,20 +187,3 @@ def test_cli_reports_errors_and_writes_per_frame_lines(dataset):
     (dataset / 'pred' / 'validation/segment-1/100.json').write_text('{"lane_lines": [{"xyz"')
     done = subprocess.run(command, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and 'segment-1/100.json: malformed JSON' in done.stderr
-
-
-def test_cli_loads_the_numpy_core_without_torch(tmp_path):
-    probe = tmp_path / 'probe.py'
-    probe.write_text('\n'.join([
-        'import importlib.util, sys',
-        'spec = importlib.util.spec_from_file_location("cli", sys.argv[1])',
-        'spec.loader.exec_module(importlib.util.module_from_spec(spec))',
-        'print(sorted(name for name in ("torch", "mmdet3d", "mmcv") if name in sys.modules))'
-    ]))
-    cli = str(REPO_ROOT / 'tools' / 'eval_openlane.py')
-    done = subprocess.run([sys.executable, str(probe), cli],
-                          capture_output=True,
-                          text=True,
-                          timeout=60)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == '[]'

@@ -1,14 +1,13 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Parity with the official OpenLane kit on the shared synthetic fixture.
+"""Parity with the official OpenLane kit on the synthetic fixture in ``tests/data``.
 
-``shared/fixtures/openlane_eval`` holds 300 synthetic GT/prediction frames (edge cases and
+``tests/data/openlane_eval`` holds 300 synthetic GT/prediction frames (edge cases and
 tie-sensitive assignments included) and the outputs of the unmodified official kit for them:
 per frame (``official_per_frame.json``) and per list (``official_results.json``). The
 functional core, the CLI and ``OpenLaneMetric`` must reproduce every count exactly and every
 error within 1e-9.
 """
 import json
-import os
 import subprocess
 import sys
 import tarfile
@@ -18,15 +17,14 @@ import numpy as np
 import pytest
 
 from projects.HSDF_Lane.hsdf_lane.evaluation import OpenLaneMetric
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (evaluate_frame_batch,
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (evaluate_frame_batch,
                                                                 evaluate_frame_files, json_path,
                                                                 load_gt_frame, load_pred_frame,
                                                                 read_frame_list, read_gt_groups,
                                                                 read_pred_groups)
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
-FIXTURE_DIR = Path(os.environ.get('HSDF_SHARED_DIR', REPO_ROOT.parent / 'shared')) / \
-    'fixtures' / 'openlane_eval'
+FIXTURE_DIR = REPO_ROOT / 'tests' / 'data' / 'openlane_eval'
 COUNT_KEYS = ('recall_tp', 'precision_tp', 'category_hits', 'gt_count', 'pred_count', 'match_count')
 RATE_KEYS = ('F1', 'recall', 'precision', 'category_accuracy', 'x_error_close', 'x_error_far',
              'z_error_close', 'z_error_far')
@@ -42,11 +40,6 @@ FRAME_COUNT_KEYS = dict(recall_tp='r_lane',
 @pytest.fixture(scope='module')
 def fixture_root(tmp_path_factory):
     archive = FIXTURE_DIR / 'openlane_eval_public.tar.gz'
-    if not archive.is_file():
-        message = f'shared OpenLane evaluation fixture not found at {archive}'
-        if os.environ.get('CI'):  # CI always has shared/ beside the clone: never skip there
-            pytest.fail(message)
-        pytest.skip(message)
     target = tmp_path_factory.mktemp('openlane_eval')
     with tarfile.open(archive) as tar:
         tar.extractall(target, **({'filter': 'data'} if hasattr(tarfile, 'data_filter') else {}))
@@ -81,16 +74,14 @@ def assert_frame_parity(result, frame: dict, label: str) -> None:
                                    err_msg=f'{label}: {key}')
 
 
-@pytest.mark.parametrize('decoder', ['fast', 'stdlib'])
-def test_every_frame_matches_the_kit(fixture_root, official, decoder):
+def test_every_frame_matches_the_kit(fixture_root, official):
     _, frames = official
     assert len(frames) == 300
     assert sum(frame['tie_sensitive'] for frame in frames) >= 10
     for frame in frames:
         rel = frame['file_path']
         result = evaluate_frame_files(json_path(fixture_root / 'gt', rel),
-                                      json_path(fixture_root / 'pred', rel),
-                                      decoder=decoder)
+                                      json_path(fixture_root / 'pred', rel))
         assert_frame_parity(result, frame, rel)
 
 
@@ -124,7 +115,11 @@ def test_cli_matches_the_kit(fixture_root, official, tmp_path, list_name, worker
     completed = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert completed.returncode == 0, completed.stderr
     assert 'F1' in completed.stdout and 'match_count' in completed.stdout
-    assert_list_parity(json.loads(out.read_text()), reference, f'CLI {list_name}')
+    metrics = json.loads(out.read_text())
+    assert_list_parity(metrics, reference, f'CLI {list_name}')
+    assert metrics['fallbacks'] == {}  # strict mode (conftest) would have failed the run
+    assert sum(metrics['branches'].values()) > 0 and 'fast-path fallbacks: none' in \
+        completed.stdout
 
 
 @pytest.mark.parametrize('gt_source', ['gt_dir', 'samples'])

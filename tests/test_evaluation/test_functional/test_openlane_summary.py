@@ -2,7 +2,7 @@
 """Global aggregation: sums over frames, kit denominators, per-pair error means."""
 import numpy as np
 
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (ERROR_KEYS, FrameBatchResult,
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (ERROR_KEYS, FrameBatchResult,
                                                                 OpenLaneAccumulator,
                                                                 OpenLaneFrameResult)
 

@@ -5,6 +5,7 @@ import os.path as osp
 from functools import partial
 from typing import Any, Dict, List, Optional, Tuple
 
+from ...hsdf_lane_core.evaluation.openlane_io import read_frame_list
 from ..registry import DATASETS
 from .base_lane_dataset import BaseLaneDataset
 from .info_collection import SkippedFrames, collect_infos, record_invalid_frame
@@ -18,26 +19,6 @@ def parse_openlane_task(task: Tuple[str, str], drop_invisible_points: bool) -> D
     """Worker function: ``(json_path, file_path)`` -> raw info."""
     json_path, file_path = task
     return load_openlane_json(json_path, file_path, drop_invisible_points)
-
-
-def read_scenario_list(list_file: str) -> List[str]:
-    """Frames of an OpenLane scenario list (``lane3d_1000/test/1000_<case>.txt``).
-
-    Args:
-        list_file (str): text file, one ``validation/segment-.../<ts>.jpg`` per line.
-
-    Returns:
-        list[str]: the frame paths (blank lines ignored).
-    """
-    if not osp.isfile(list_file):
-        raise FileNotFoundError(f'scenario list {list_file} does not exist')
-    with open(list_file, 'r') as handle:
-        frames = [line.strip() for line in handle if line.strip()]
-    for line_no, frame in enumerate(frames, 1):
-        if not frame.endswith('.jpg') or frame.count('/') < 2:
-            raise LaneDataError(f'{list_file}:{line_no}: expected "<split>/<segment>/<ts>.jpg", '
-                                f'got "{frame}"')
-    return frames
 
 
 def scan_openlane_annotations(ann_dir: str, split: str) -> List[str]:
@@ -138,7 +119,7 @@ class OpenLaneDataset(BaseLaneDataset):
     def _frames_to_scan(self) -> List[str]:
         """Frame paths to parse: the scenario list, or every JSON of the split."""
         if self.scenario_list is not None:
-            return read_scenario_list(self.scenario_list)
+            return read_frame_list(self.scenario_list)
         return scan_openlane_annotations(osp.join(self.data_root, self.version), self.split)
 
     def scan_raw_infos(self) -> Tuple[List[Dict[str, Any]], SkippedFrames]:
@@ -177,7 +158,7 @@ class OpenLaneDataset(BaseLaneDataset):
             return raw_infos
         by_path = {info['file_path']: info for info in raw_infos}
         selected = []
-        for frame in read_scenario_list(self.scenario_list):
+        for frame in read_frame_list(self.scenario_list):
             if frame in by_path:
                 selected.append(by_path[frame])
             else:

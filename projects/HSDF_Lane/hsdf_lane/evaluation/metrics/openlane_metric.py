@@ -38,7 +38,6 @@ class OpenLaneMetric(BaseMetric):
             (the official format has no scores; by default every predicted lane counts).
         format_only (bool): only write official prediction JSONs to ``outfile_prefix``.
         outfile_prefix (str, optional): output directory of ``format_only``.
-        json_decoder (str): GT JSON decoder for ``gt_dir``, ``'fast'`` or ``'stdlib'``.
         collect_device (str): ``'cpu'`` or ``'gpu'`` for collecting results across ranks.
         prefix (str, optional): metric-name prefix; defaults to ``'openlane'``.
     """
@@ -53,7 +52,6 @@ class OpenLaneMetric(BaseMetric):
                  score_threshold: Optional[float] = None,
                  format_only: bool = False,
                  outfile_prefix: Optional[str] = None,
-                 json_decoder: str = 'fast',
                  collect_device: str = 'cpu',
                  prefix: Optional[str] = None) -> None:
         super().__init__(collect_device=collect_device, prefix=prefix)
@@ -70,7 +68,6 @@ class OpenLaneMetric(BaseMetric):
         self.score_threshold = score_threshold
         self.format_only = format_only
         self.outfile_prefix = outfile_prefix
-        self.json_decoder = json_decoder
 
     def _resolve(self, path: str) -> str:
         return path if osp.isabs(path) or not self.data_root else osp.join(self.data_root, path)
@@ -104,7 +101,7 @@ class OpenLaneMetric(BaseMetric):
                     dict(key=frame_key(name), file_path=name, lanes=pred, categories=categories))
                 continue
             if self.gt_dir is not None:
-                gt = load_gt_frame(json_path(self.gt_dir, name), self.json_decoder)
+                gt = load_gt_frame(json_path(self.gt_dir, name))
                 gt_points, gt_vis, gt_cats = gt.lanes, gt.visibility, gt.categories
             else:
                 gt_points, gt_vis, gt_cats = gt_lanes(sample, name)

@@ -1,7 +1,7 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """The HSDF-Lane detector (paper Sec. 3, Fig. 2)."""
 import copy
-from typing import Dict, List, Optional, Sequence, Tuple, Union
+from typing import Dict, Optional, Sequence, Tuple, Union
 
 import torch
 from mmengine.model import BaseModel
@@ -9,9 +9,7 @@ from mmengine.structures import PixelData
 from torch import Tensor
 
 from ...registry import MODELS, TASK_UTILS
-from ...structures.lane_data_sample import LaneDataSample
-
-SampleList = List[LaneDataSample]
+from ...structures.lane_data_sample import LaneSampleList as SampleList
 
 
 @MODELS.register_module()

@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Apollo-Sim 3D-lane evaluation: the Gen-LaneNet protocol with AP (DATA_AND_EVALUATION 2.6).
+"""Apollo-Sim 3D-lane evaluation: the Gen-LaneNet protocol with AP (``docs/evaluation.md``).
 
 Per frame, as OpenLane's ``bench()`` (same samples y = 3..102, x window, 1.5 m, 75 %, 40 m
 split, min-cost flow) except:
@@ -167,6 +167,30 @@ def apollo_average_precision(recalls: Sequence[float], precisions: Sequence[floa
     return float(np.mean(interpolated[0]))
 
 
+def apollo_threshold_curve(accumulators: Sequence[OpenLaneAccumulator],
+                           thresholds: Sequence[float] = APOLLO_PROB_THRESHOLDS
+                           ) -> Dict[str, List[float]]:
+    """Recall, precision and F per probability threshold (Gen-LaneNet's arithmetic).
+
+    Args:
+        accumulators (Sequence[OpenLaneAccumulator]): one per threshold, fed with
+            :func:`evaluate_apollo_frame_thresholds` results.
+        thresholds (Sequence[float]): the thresholds, same order.
+
+    Returns:
+        dict[str, list[float]]: ``prob_threshold``, ``recall`` = TP / (GT + 1e-6),
+        ``precision`` = TP / (pred + 1e-6) and ``F1`` = 2RP / (R + P + 1e-6), one per threshold.
+    """
+    curve = dict(prob_threshold=[float(t) for t in thresholds], recall=[], precision=[], F1=[])
+    for acc in accumulators:
+        recall = acc.counts['recall_tp'] / (acc.counts['gt_count'] + 1e-6)
+        precision = acc.counts['precision_tp'] / (acc.counts['pred_count'] + 1e-6)
+        curve['recall'].append(recall)
+        curve['precision'].append(precision)
+        curve['F1'].append(2 * recall * precision / (recall + precision + 1e-6))
+    return curve
+
+
 def summarize_apollo(accumulators: Sequence[OpenLaneAccumulator],
                      thresholds: Sequence[float] = APOLLO_PROB_THRESHOLDS) -> Dict[str, float]:
     """AP, and F1 / recall / precision / errors at the best-F threshold.
@@ -178,21 +202,16 @@ def summarize_apollo(accumulators: Sequence[OpenLaneAccumulator],
 
     Returns:
         dict[str, float]: ``AP``, ``F1``, ``recall``, ``precision``, ``prob_threshold`` and
-        the four errors (metres) at the best threshold, plus its raw counts.
+        the four errors (metres) at the best threshold (the first of equal F), plus its raw
+        counts.
     """
-    recalls, precisions, f_scores = [], [], []
-    for acc in accumulators:
-        recall = acc.counts['recall_tp'] / (acc.counts['gt_count'] + 1e-6)
-        precision = acc.counts['precision_tp'] / (acc.counts['pred_count'] + 1e-6)
-        recalls.append(recall)
-        precisions.append(precision)
-        f_scores.append(2 * recall * precision / (recall + precision + 1e-6))
-    best = int(np.argmax(f_scores))
-    metrics = dict(AP=apollo_average_precision(recalls, precisions),
-                   F1=f_scores[best],
-                   recall=recalls[best],
-                   precision=precisions[best],
-                   prob_threshold=float(thresholds[best]))
+    curve = apollo_threshold_curve(accumulators, thresholds)
+    best = int(np.argmax(curve['F1']))
+    metrics = dict(AP=apollo_average_precision(curve['recall'], curve['precision']),
+                   F1=curve['F1'][best],
+                   recall=curve['recall'][best],
+                   precision=curve['precision'][best],
+                   prob_threshold=curve['prob_threshold'][best])
     for key in ERROR_KEYS:
         values = accumulators[best].errors(key)
         metrics[key] = float(np.mean(values)) if values.size else float('nan')

@@ -2,7 +2,7 @@
 """OpenLane 3D-lane evaluation: the official kit's per-frame ``bench()``, step for step.
 
 Reproduces ``eval/LANE_evaluation/lane3d/eval_3D_lane.py`` of OpenDriveLab/OpenLane (commit
-8a0ce6b) as described in DATA_AND_EVALUATION.md 2.2:
+8a0ce6b) as described in ``docs/evaluation.md``, "Official mode":
 
 1. GT: keep points with visibility > 0, then lanes with more than 1 point.
 2. Predictions: keep a lane only if its *first* point has y < 102 and its *last* y > 3 (no
@@ -22,9 +22,9 @@ Reproduces ``eval/LANE_evaluation/lane3d/eval_3D_lane.py`` of OpenDriveLab/OpenL
    -1 when a range has none.
 
 Mode ``'bevlanedet'`` is the variant that BEV-LaneDet, HeightLane and HSDF-Lane report
-(DATA_AND_EVALUATION.md 2.5): GT keeps points with visibility == 1 only and drops lanes whose
-first and last kept points are at most 3 m apart; the resampled prediction z is smoothed with
-a zero-padded 3-tap moving average; categories are not scored.
+(``docs/evaluation.md``, "BEV-LaneDet mode"): GT keeps points with visibility == 1 only and
+drops lanes whose first and last kept points are at most 3 m apart; the resampled prediction
+z is smoothed with a zero-padded 3-tap moving average; categories are not scored.
 
 :func:`evaluate_frame_batch` runs steps 1-6 and 8 for many frames at once (all lanes of all
 frames in one array, all GT x prediction pairs in another), so that NumPy's per-call cost is

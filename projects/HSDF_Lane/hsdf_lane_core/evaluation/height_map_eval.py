@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Dense height-map errors (DATA_AND_EVALUATION.md 4), pooled over all valid cells.
+"""Dense height-map errors (``docs/evaluation.md``, "Height maps"), pooled over all valid cells.
 
 The counted cells are those whose GT mask is > 0.5. The errors of all such cells of all
 frames form one pool: MAE = mean |e|, RMSE = sqrt(mean e^2), Acc@t = fraction with |e| < t.

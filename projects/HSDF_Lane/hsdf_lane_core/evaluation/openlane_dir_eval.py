@@ -6,11 +6,15 @@ Frames are read and scored a chunk at a time (one NumPy batch, see
 chunks, and dropped, so memory stays bounded whatever the number of frames: only the global
 sums and one error value per matched pair are kept. Results are accumulated in list order,
 so any worker count and chunk size give exactly the numbers of a single frame-by-frame pass.
+The fast-path counters of :mod:`.fast_path` are collected from the workers with every chunk
+and returned with the plan.
 """
 import math
 import os.path as osp
 import sys
 from typing import TYPE_CHECKING, Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
+
+from .fast_path import merge_counts, take_counts
 
 from .openlane_eval import (OFFICIAL_MODE, FrameBatchResult, LaneGroups, OpenLaneFrameResult,
                             OpenLaneInputError, check_eval_mode, evaluate_frame_batch)
@@ -26,10 +30,13 @@ _CHUNKS_PER_WORKER = 4
 
 
 class DirEvalPlan(NamedTuple):
-    """What will be evaluated: frames (root-relative) and prediction files left out."""
+    """What will be evaluated: frames (root-relative) and prediction files left out; after
+    the run, the fast-path fallbacks and branch counts of all processes (:mod:`.fast_path`)."""
 
     frames: List[str]
     ignored_predictions: List[str]
+    fallbacks: Dict[str, int] = {}
+    paths: Dict[str, int] = {}
 
 
 def _name_some(items: Sequence[str]) -> str:
@@ -69,8 +76,13 @@ def plan_dir_eval(gt_dir: str, pred_dir: str, test_list: Optional[str] = None) -
     present = set(pred_files)
     missing = [f for f in frames if f not in present]
     if missing:
+        hint = '' if test_list is not None else (
+            ' (without --test-list every GT JSON under the GT root is evaluated: pass the '
+            'split folder, e.g. <root>/validation, as the GT root or a list file to select '
+            'the frames)')
         raise OpenLaneInputError(f'predictions are missing for {len(missing)} of '
-                                 f'{len(frames)} frames under {pred_dir}: {_name_some(missing)}')
+                                 f'{len(frames)} frames under {pred_dir}: '
+                                 f'{_name_some(missing)}{hint}')
     extra = [f for f in pred_files if f not in wanted]
     if extra and test_list is None:
         raise OpenLaneInputError(f'{len(extra)} prediction files under {pred_dir} have no GT '
@@ -78,8 +90,8 @@ def plan_dir_eval(gt_dir: str, pred_dir: str, test_list: Optional[str] = None) -
     return DirEvalPlan(frames, extra)
 
 
-def _read_frame(gt_path: str, pred_path: str, decoder: str) -> Tuple[LaneGroups, LaneGroups]:
-    gt = read_gt_groups(gt_path, decoder)
+def _read_frame(gt_path: str, pred_path: str) -> Tuple[LaneGroups, LaneGroups]:
+    gt = read_gt_groups(gt_path)
     pred = read_pred_groups(pred_path)
     mismatch = check_frame_join(gt, pred, pred_path)
     if mismatch:
@@ -89,20 +101,18 @@ def _read_frame(gt_path: str, pred_path: str, decoder: str) -> Tuple[LaneGroups,
 
 def evaluate_frame_files(gt_path: str,
                          pred_path: str,
-                         mode: str = OFFICIAL_MODE,
-                         decoder: str = 'fast') -> OpenLaneFrameResult:
+                         mode: str = OFFICIAL_MODE) -> OpenLaneFrameResult:
     """Read one GT and one prediction JSON and score the frame.
 
     Args:
         gt_path (str): GT JSON.
         pred_path (str): prediction JSON.
         mode (str): ``'official'`` or ``'bevlanedet'``.
-        decoder (str): GT JSON decoder, ``'fast'`` or ``'stdlib'``.
 
     Returns:
         OpenLaneFrameResult: the frame's counts and per-match errors.
     """
-    batch = evaluate_frame_batch([_read_frame(gt_path, pred_path, decoder)],
+    batch = evaluate_frame_batch([_read_frame(gt_path, pred_path)],
                                  mode,
                                  frame_names=[pred_path])
     return batch.frame_results()[0]
@@ -113,21 +123,20 @@ class _ChunkJob(NamedTuple):
     pred_dir: str
     frames: Sequence[str]
     mode: str
-    decoder: str
 
 
-def _evaluate_chunk(job: _ChunkJob) -> FrameBatchResult:
+def _evaluate_chunk(job: _ChunkJob) -> Tuple[FrameBatchResult, Tuple[Dict, Dict]]:
     """Read the frames of a chunk and score them as one batch (errors name the first bad
-    frame, as a frame-by-frame pass would)."""
+    frame, as a frame-by-frame pass would); also return this process's fast-path counts."""
     pred_paths = [json_path(job.pred_dir, frame) for frame in job.frames]
     frames = []
     try:
         for frame, pred_path in zip(job.frames, pred_paths):
-            frames.append(_read_frame(json_path(job.gt_dir, frame), pred_path, job.decoder))
+            frames.append(_read_frame(json_path(job.gt_dir, frame), pred_path))
     except OpenLaneInputError:
         evaluate_frame_batch(frames, job.mode, frame_names=pred_paths)  # earlier errors first
         raise
-    return evaluate_frame_batch(frames, job.mode, frame_names=pred_paths)
+    return evaluate_frame_batch(frames, job.mode, frame_names=pred_paths), take_counts()
 
 
 def _start_pool(workers: int) -> 'Pool':
@@ -145,7 +154,6 @@ def evaluate_openlane_dirs(
     test_list: Optional[str] = None,
     mode: str = OFFICIAL_MODE,
     workers: int = 1,
-    decoder: str = 'fast',
     chunk_size: int = 32,
     progress: bool = True,
     on_frame: Optional[Callable[[str, OpenLaneFrameResult],
@@ -163,7 +171,6 @@ def evaluate_openlane_dirs(
         test_list (str, optional): OpenLane list file; all GT files when None.
         mode (str): ``'official'`` (default) or ``'bevlanedet'``.
         workers (int): worker processes; 1 evaluates in this process.
-        decoder (str): GT JSON decoder, ``'fast'`` or ``'stdlib'``.
         chunk_size (int): frames read and scored together (a task of a worker); with
             several workers at most 1 / (4 x workers) of the frames.
         progress (bool): show an mmengine progress bar on stderr.
@@ -171,27 +178,30 @@ def evaluate_openlane_dirs(
 
     Returns:
         tuple[dict, DirEvalPlan]: the metrics of :meth:`OpenLaneAccumulator.summary` and the
-        evaluation plan (frames, ignored prediction files).
+        evaluation plan (frames, ignored prediction files, fast-path counts).
     """
     check_eval_mode(mode)
     if workers < 1 or chunk_size < 1:
         raise ValueError(f'workers and chunk_size must be >= 1, got {workers}, {chunk_size}')
+    take_counts()  # counts of earlier work in this process (or its forks) are not this run's
     pool = _start_pool(workers) if workers > 1 else None
     bar = None
+    counts: Tuple[Dict[str, int], Dict[str, int]] = ({}, {})
     try:
         plan = plan_dir_eval(gt_dir, pred_dir, test_list)
         if workers > 1:  # a few chunks per worker, so that the workers finish together
             balanced = math.ceil(len(plan.frames) / (workers * _CHUNKS_PER_WORKER))
             chunk_size = max(1, min(chunk_size, balanced))
         chunks = list(iter_chunks(plan.frames, chunk_size))
-        jobs = [_ChunkJob(gt_dir, pred_dir, chunk, mode, decoder) for chunk in chunks]
+        jobs = [_ChunkJob(gt_dir, pred_dir, chunk, mode) for chunk in chunks]
         if progress and plan.frames:
             from mmengine.utils import ProgressBar  # imported only when shown (~0.1 s)
             bar = ProgressBar(len(plan.frames), file=sys.stderr)
         accumulator = OpenLaneAccumulator()
         outputs = pool.imap(_evaluate_chunk, jobs) if pool else map(_evaluate_chunk, jobs)
-        for chunk, batch in zip(chunks, outputs):
+        for chunk, (batch, chunk_counts) in zip(chunks, outputs):
             accumulator.add_batch(batch)
+            merge_counts(counts, chunk_counts)
             if on_frame is not None:
                 for frame, result in zip(chunk, batch.frame_results()):
                     on_frame(frame, result)
@@ -203,4 +213,4 @@ def evaluate_openlane_dirs(
             pool.join()
     if bar is not None:
         bar.file.write('\n')
-    return accumulator.summary(mode), plan
+    return accumulator.summary(mode), plan._replace(fallbacks=counts[0], paths=counts[1])

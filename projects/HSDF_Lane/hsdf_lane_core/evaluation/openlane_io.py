@@ -24,8 +24,8 @@ from typing import Iterator, List, NamedTuple, Optional, Sequence, Tuple, Union
 import msgspec
 import numpy as np
 
-from ...structures.camera_frames import (OPENCV_TO_WAYMO_CAM, R_GC, R_VG,
-                                         openlane_opencv_cam_to_ground)
+from ..camera_frames import openlane_lane_to_ground
+from .fast_path import record_fallback
 from .openlane_gt_reader import read_openlane_gt
 from .openlane_protocol import LaneGroups, OpenLaneInputError
 
@@ -65,8 +65,6 @@ class _PredFrame(msgspec.Struct):
 
 
 _PRED_DECODER = msgspec.json.Decoder(_PredFrame)
-_WAYMO_TO_OPENCV_CAM = np.linalg.inv(OPENCV_TO_WAYMO_CAM)
-_R_VG_INV = np.linalg.inv(R_VG)
 
 
 def frame_key(path: str) -> str:
@@ -83,7 +81,10 @@ def json_path(root: str, file_path: str) -> str:
 
 
 def read_frame_list(list_file: str) -> List[str]:
-    """Read an OpenLane list file (one ``validation/segment-.../<ts>.jpg`` per line).
+    """Read an OpenLane list file (one ``<split>/<segment>/<ts>.jpg`` per line).
+
+    The one reader of OpenLane list files: the evaluation's ``--test-list``, the metric's
+    scenario lists and the dataset's ``scenario_list`` all use it (``docs/evaluation.md``).
 
     Args:
         list_file (str): path of the list.
@@ -92,10 +93,12 @@ def read_frame_list(list_file: str) -> List[str]:
         list[str]: the non-empty lines, stripped, in file order.
 
     Raises:
-        OpenLaneInputError: if the file is missing, a line is absolute or repeats a frame.
+        OpenLaneInputError: if the file is missing, or a line is absolute, is not of the form
+            ``<split>/<segment>/<ts>.jpg`` or repeats a frame (``file:line`` in the message).
     """
     if not osp.isfile(list_file):
-        raise OpenLaneInputError(f'frame list {list_file} does not exist')
+        raise OpenLaneInputError(f'frame list {list_file} does not exist '
+                                 f'(resolved: {osp.abspath(list_file)})')
     with open(list_file, encoding='utf-8') as handle:
         lines = [line.strip() for line in handle]
     frames, seen = [], {}
@@ -105,6 +108,9 @@ def read_frame_list(list_file: str) -> List[str]:
         if osp.isabs(line):
             raise OpenLaneInputError(f'{list_file}:{number}: frame paths must be relative to '
                                      f'the GT/prediction roots, got {line!r}')
+        if not line.endswith('.jpg') or line.replace('\\', '/').count('/') < 2:
+            raise OpenLaneInputError(f'{list_file}:{number}: expected '
+                                     f'"<split>/<segment>/<ts>.jpg", got {line!r}')
         key = frame_key(line)
         if key in seen:
             raise OpenLaneInputError(f'{list_file}:{number}: frame {line!r} already listed on '
@@ -137,38 +143,21 @@ def _read_bytes(path: str, what: str) -> bytes:
 
 
 def _to_ground(xyz: np.ndarray, extrinsic: np.ndarray, path: str) -> np.ndarray:
-    """(3, N) Waymo-camera points -> (N, 3) ground frame, as :func:`openlane_lane_to_ground`.
-
-    The same arithmetic, without the helper's per-call validation cost when ``extrinsic`` is
-    clearly rigid (finite, last row exactly 0 0 0 1, rotation determinant far from 0); any
-    other matrix goes through :func:`openlane_opencv_cam_to_ground` and its checks.
-    """
-    (r00, r01, r02, _), (r10, r11, r12, _), (r20, r21, r22, _), last_row = extrinsic.tolist()
-    determinant = (r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20) + r02 *
-                   (r10 * r21 - r11 * r20))
-    if last_row == [0.0, 0.0, 0.0, 1.0] and np.isfinite(extrinsic).all() and \
-            abs(determinant) >= 1e-5:  # clearly rigid: skip the checks of the helper
-        cam_to_ground = np.eye(4)
-        cam_to_ground[:3, :3] = _R_VG_INV @ extrinsic[:3, :3] @ R_VG @ R_GC
-        cam_to_ground[2, 3] = extrinsic[2, 3]
-    else:
-        try:
-            cam_to_ground = openlane_opencv_cam_to_ground(extrinsic)
-        except ValueError as err:
-            raise OpenLaneInputError(f'{path}: {err}') from None
-    return (cam_to_ground[:3, :3] @ (_WAYMO_TO_OPENCV_CAM @ xyz) + cam_to_ground[:3, 3:4]).T
+    """(3, N) Waymo-camera points -> (N, 3) ground frame (:func:`openlane_lane_to_ground`)."""
+    try:
+        return openlane_lane_to_ground(xyz, extrinsic)
+    except ValueError as err:
+        raise OpenLaneInputError(f'{path}: {err}') from None
 
 
-def read_gt_groups(path: str, decoder: str = 'fast') -> LaneGroups:
+def read_gt_groups(path: str) -> LaneGroups:
     """Read an OpenLane GT JSON and convert its visible points to the ground frame.
 
     Only points with visibility > 0 are kept (the first step of the official evaluation),
-    converted as :func:`openlane_lane_to_ground` does (E' inv(M), DATA_AND_EVALUATION 1.4).
+    converted as :func:`openlane_lane_to_ground` does (E' inv(M), ``docs/frames_and_cameras.md``).
 
     Args:
         path (str): GT JSON file.
-        decoder (str): JSON decoder, ``'fast'`` or ``'stdlib'`` (see
-            :mod:`.openlane_gt_reader`).
 
     Returns:
         LaneGroups: the visible GT points of all lanes (N, 3), their visibility values and
@@ -177,14 +166,14 @@ def read_gt_groups(path: str, decoder: str = 'fast') -> LaneGroups:
     Raises:
         OpenLaneInputError: unreadable file, malformed JSON, missing fields, wrong shapes.
     """
-    record = read_openlane_gt(_read_bytes(path, 'GT'), path, decoder)
+    record = read_openlane_gt(_read_bytes(path, 'GT'), path)
     return LaneGroups(record.file_path, _to_ground(record.xyz, record.extrinsic, path),
                       record.counts, record.visibility, record.categories)
 
 
-def load_gt_frame(path: str, decoder: str = 'fast') -> OpenLaneFrame:
+def load_gt_frame(path: str) -> OpenLaneFrame:
     """:func:`read_gt_groups` as per-lane lists (:class:`OpenLaneFrame`)."""
-    return _to_frame(read_gt_groups(path, decoder))
+    return _to_frame(read_gt_groups(path))
 
 
 def _field(container: dict, name: str, source: str):
@@ -275,6 +264,7 @@ def read_pred_groups(path: str) -> LaneGroups:
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise OpenLaneInputError(f'{path}: malformed JSON: {err}') from None
     frame = parse_pred_frame(content, path)
+    record_fallback('pred_validating_path')  # valid, yet the typed decoder declined it
     counts = np.array([lane.shape[0] for lane in frame.lanes], dtype=np.int64)
     points = np.concatenate(frame.lanes) if frame.lanes else np.zeros((0, 3))
     return LaneGroups(frame.file_path, points, counts, np.ones(points.shape[0]),

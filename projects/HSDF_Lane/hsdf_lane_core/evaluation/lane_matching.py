@@ -28,6 +28,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from .fast_path import record_path
+
 #: The shortcut is only taken for costs in [0, 2**31): far below the range where OR-Tools
 #: answers BAD_COST_RANGE (measured: 2**55 is solved, 2**62 is not), so for those the solver
 #: would report OPTIMAL. Other costs go to the solver, whose status the kits act upon.
@@ -199,14 +201,17 @@ def assign_lanes_in_frames(
     if frames.shape[0] == 0:
         return np.zeros(0, dtype=np.int64), unsolved
     assigned, unique = _unique_optima(cost, num_gt, num_pred, pair_start, frames)
+    record_path('assignment_unique', int(unique.sum()))
     parts = [assigned]
     for frame in frames[~unique].tolist():
         start, columns = int(pair_start[frame]), int(num_pred[frame])
         matrix = cost[start:start + int(num_gt[frame]) * columns].reshape(-1, columns)
         optimum = enumerated_unique_optimum(matrix)
         if optimum is not None:
+            record_path('assignment_enumerated')
             parts.append(start + optimum[0] * columns + optimum[1])
             continue
+        record_path('assignment_ortools')
         gt_idx, pred_idx, solved = _solve_min_cost_flow(matrix)
         parts.append(start + gt_idx * columns + pred_idx)
         unsolved[frame] = not solved
