@@ -7,4 +7,5 @@ _base_ = [
 model = dict(
     bev_grid={{_base_.bev_grid}},
     input_size={{_base_.input_size}},
+    aux_head_2d=dict(output_size={{_base_.image_target_size}}),
     post_processor=dict(seg_threshold=-1.7, embedding_margin=6.0, min_cluster_size=15))

@@ -23,7 +23,8 @@ train_pipeline = [
          color_jitter_prob=0.1),
     dict(type='GenerateBEVLaneTargets', bev_grid={{_base_.bev_grid}}, heatmap_sigma=2.0,
          heatmap_radius=6, min_lane_length=3.0),
-    dict(type='GenerateImageLaneTargets', output_size=(144, 256), thickness=3),
+    dict(type='GenerateImageLaneTargets', output_size={{_base_.image_target_size}},
+         thickness=3),
     dict(type='PackLaneInputs')
 ]
 test_pipeline = [

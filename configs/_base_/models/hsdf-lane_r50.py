@@ -6,7 +6,8 @@
 # post-processing. The *_official experiment configs
 # flip them to reproduce the released checkpoints. Loss details the paper omits follow the
 # official code (BCE pos_weight 10 + IoU, hinge push-pull, offset normalised by all pixels).
-# The grid and the input size come from the experiment config (configs/_base_/bev_geometry.py).
+# The grid, the input size and the 2D head's output size come from the experiment config
+# (configs/_base_/bev_geometry.py).
 _base_ = ['./hsdf-view-transform.py']
 embed_dims = 1024
 model = dict(
@@ -66,7 +67,6 @@ model = dict(
     aux_head_2d=dict(
         type='ImageLaneAuxHead',
         in_channels=embed_dims,
-        output_size=(144, 256),
         loss_seg=dict(type='LaneSegLoss', pos_weight=10.0, loss_weight=3.0),
         loss_embedding=dict(type='LanePushPullLoss', pull_margin=1.0, push_margin=10.0,
                             loss_weight=0.5)),
