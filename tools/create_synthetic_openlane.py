@@ -2,25 +2,26 @@
 """Generate a synthetic OpenLane-format dataset (images, 3D lanes, height maps, case lists).
 
 Usage:
-    python tools/create_synthetic_openlane.py --out-dir data/synthetic_openlane \
-        --num-train 400 --num-val 100 --seed 0 [--image-size 960 640] [--workers 2] \
-        [--frames-per-segment 5]
+    python tools/create_synthetic_openlane.py --out-dir data/synthetic_openlane \\
+        --num-train 400 --num-val 100 --seed 0 [--image-size 960 640] [--workers 2] \\
+        [--frames-per-segment 5] [--scene-config harder.json] \\
+        [--set tight_curve_probability=0.8 weather_ranges.night.ambient=(0.02,0.06)]
 
-The layout is OpenLane's (``images/``, ``lane3d_1000/``, ``lane3d_1000/test/1000_<case>.txt``)
-plus ``heightmap_<split>/``; see ``projects/HSDF_Lane/hsdf_lane/datasets/synthetic``.
+The layout is OpenLane's (``images/``, ``lane3d_1000/``, ``lane3d_1000/test/1000_<case>.txt``,
+``lane3d_1000/test/validation.txt``) plus ``heightmap_<split>/``. ``--scene-config`` reads a
+JSON object of ``SyntheticSceneConfig`` fields, ``--set`` overrides single fields after it
+(dotted keys reach into dict fields); ``--show-config`` prints the resulting config and exits.
+See docs/data_preparation.md.
 """
 import argparse
-from dataclasses import replace
-
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (SyntheticSceneConfig,
-                                                             generate_synthetic_openlane)
+import json
 
 
-def parse_args() -> argparse.Namespace:
+def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description='Generate a synthetic OpenLane-format dataset')
-    parser.add_argument('--out-dir', required=True, help='output root')
-    parser.add_argument('--num-train', type=int, required=True, help='training frames')
-    parser.add_argument('--num-val', type=int, required=True, help='validation frames')
+    parser.add_argument('--out-dir', help='output root (required unless --show-config)')
+    parser.add_argument('--num-train', type=int, default=0, help='training frames')
+    parser.add_argument('--num-val', type=int, default=0, help='validation frames')
     parser.add_argument('--seed', type=int, default=0, help='dataset seed')
     parser.add_argument('--image-size',
                         type=int,
@@ -28,19 +29,60 @@ def parse_args() -> argparse.Namespace:
                         default=(960, 640),
                         metavar=('W', 'H'),
                         help='image width and height (OpenLane: 1920 1280)')
-    parser.add_argument('--workers', type=int, default=1, help='worker processes')
+    parser.add_argument('--workers',
+                        type=int,
+                        default=0,
+                        help='worker processes (0: render in this process); the output does '
+                        'not depend on it')
     parser.add_argument('--frames-per-segment',
                         type=int,
                         default=None,
                         help='consecutive frames per drive (default: the scene config)')
-    return parser.parse_args()
+    parser.add_argument('--scene-config',
+                        help='JSON file with SyntheticSceneConfig fields to override')
+    parser.add_argument('--set',
+                        nargs='+',
+                        default=[],
+                        metavar='KEY=VALUE',
+                        help='override SyntheticSceneConfig fields, e.g. '
+                        'speed_range=(10,30) weather_probabilities.fog=0.3')
+    parser.add_argument('--show-config',
+                        action='store_true',
+                        help='print the scene config as JSON and exit')
+    args = parser.parse_args(argv)
+    if args.out_dir is None and not args.show_config:
+        parser.error('--out-dir is required')
+    return args
 
 
-def main() -> None:
-    args = parse_args()
+def build_scene_config(args: argparse.Namespace):
+    """The scene config from the defaults, ``--scene-config``, ``--frames-per-segment``, ``--set``."""
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.scene_config import (
+        SyntheticSceneConfig, apply_overrides, config_from_overrides)
     config = SyntheticSceneConfig()
+    if args.scene_config:
+        with open(args.scene_config) as handle:
+            overrides = json.load(handle)
+        if not isinstance(overrides, dict):
+            raise ValueError(f'{args.scene_config}: expected a JSON object of config fields')
+        overrides = {key: (tuple(v) if isinstance(v, list) else v) for key, v in overrides.items()}
+        try:
+            config = apply_overrides(config, overrides)
+        except ValueError as error:
+            raise ValueError(f'{args.scene_config}: {error}') from None
     if args.frames_per_segment is not None:
-        config = replace(config, frames_per_segment=args.frames_per_segment)
+        config = apply_overrides(config, dict(frames_per_segment=args.frames_per_segment))
+    return config_from_overrides(args.set, config)
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    config = build_scene_config(args)
+    if args.show_config:
+        from dataclasses import asdict
+        print(json.dumps(asdict(config), indent=1, default=str))
+        return
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
     generate_synthetic_openlane(args.out_dir,
                                 args.num_train,
                                 args.num_val,

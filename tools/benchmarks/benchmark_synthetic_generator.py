@@ -2,29 +2,25 @@
 """Throughput of the synthetic OpenLane generator, end to end (render + JPEG + JSON + npy).
 
 Usage:
-    python tools/benchmarks/benchmark_synthetic_generator.py [--num-frames 120] \
-        [--workers 1 2] [--image-size 960 640] [--seed 0]
+    python tools/benchmarks/benchmark_synthetic_generator.py [--num-frames 120] \\
+        [--workers 0 2] [--image-size 960 640] [--seed 0]
 
-Prints frames/s for each worker count; the output goes to a temporary folder that is removed.
+Prints frames/s for each worker count (0: in this process); the output goes to a temporary
+folder that is removed.
 """
+import argparse
 import os
-
-for _name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
-    os.environ[_name] = '1'
-
-import argparse  # noqa: E402
-import tempfile  # noqa: E402
-
-import cv2  # noqa: E402
-
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import \
-    generate_synthetic_openlane  # noqa: E402
+import tempfile
 
 
 def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description='Benchmark the synthetic OpenLane generator')
     parser.add_argument('--num-frames', type=int, default=120, help='frames per run')
-    parser.add_argument('--workers', type=int, nargs='+', default=(1, 2))
+    parser.add_argument('--workers',
+                        type=int,
+                        nargs='+',
+                        default=(0, 2),
+                        help='worker counts to measure (0: in this process)')
     parser.add_argument('--image-size', type=int, nargs=2, default=(960, 640), metavar=('W', 'H'))
     parser.add_argument('--seed', type=int, default=0)
     return parser.parse_args()
@@ -32,6 +28,11 @@ def parse_args() -> argparse.Namespace:
 
 def main() -> None:
     args = parse_args()
+    for name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+        os.environ[name] = '1'  # before NumPy is imported
+    import cv2
+
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
     cv2.setNumThreads(1)
     width, height = args.image_size
     print(f'synthetic OpenLane generator, {width}x{height}, {args.num_frames} frames per run, '

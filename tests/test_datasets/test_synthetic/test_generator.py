@@ -28,7 +28,7 @@ def _files(root):
     return {osp.relpath(p, root): open(p, 'rb').read() for p in paths}
 
 
-def _generate(root, seed, workers=1, num_train=2, num_val=3):
+def _generate(root, seed, workers=0, num_train=2, num_val=3):
     config = SyntheticSceneConfig(frames_per_segment=2)
     return generate_synthetic_openlane(str(root),
                                        num_train,
@@ -57,7 +57,8 @@ def test_layout_matches_openlane(tmp_path):
         decoded = cv2.imread(osp.join(tmp_path, image))
         assert decoded.shape == (SMALL[1], SMALL[0], 3)
     lists = sorted(p for p in files if p.startswith(osp.join('lane3d_1000', 'test')))
-    assert lists == [osp.join('lane3d_1000', 'test', f'1000_{case}.txt') for case in sorted(CASES)]
+    assert lists == sorted([osp.join('lane3d_1000', 'test', f'1000_{case}.txt') for case in CASES]
+                           + [osp.join('lane3d_1000', 'test', 'validation.txt')])
 
 
 def test_same_seed_same_bytes_across_workers_and_new_seed_differs(tmp_path):
@@ -161,7 +162,7 @@ def test_command_line_tool(tmp_path, monkeypatch):
 
 def test_bad_arguments(tmp_path):
     with pytest.raises(ValueError, match='workers'):
-        generate_synthetic_openlane(str(tmp_path), 1, 1, workers=0, progress=False)
+        generate_synthetic_openlane(str(tmp_path), 1, 1, workers=-1, progress=False)
     with pytest.raises(ValueError, match='image_size'):
         generate_synthetic_openlane(str(tmp_path), 1, 1, image_size=(32, 32), progress=False)
     with pytest.raises(ValueError, match='num_train and num_val'):

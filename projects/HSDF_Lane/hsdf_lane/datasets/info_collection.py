@@ -8,9 +8,8 @@ from typing import Any, Callable, Dict, List, Sequence, Tuple
 
 from mmengine.fileio import dump
 from mmengine.logging import print_log
-from mmengine.utils import track_iter_progress, track_parallel_progress
-
 from .lane_parsing import INFO_VERSION, LaneDataError
+from .progress import track_progress
 
 #: (frame, reason) of every skipped frame.
 SkippedFrames = List[Tuple[str, str]]
@@ -60,19 +59,16 @@ def collect_infos(tasks: Sequence[Any],
         task_names (Sequence[str]): one name (file) per task, for the skip records.
         skip_invalid (bool): skip invalid frames (logged and returned) instead of raising.
         workers (int): worker processes; 0 parses in this process. Defaults to 0.
-        progress (bool): show an mmengine progress bar. Defaults to True.
+        progress (bool): show progress (a bar on a terminal, log lines otherwise).
+            Defaults to True.
 
     Returns:
         tuple[list[dict], list[tuple[str, str]]]: the raw infos of the valid frames and the
         ``(frame, reason)`` of each skipped frame.
     """
     guarded = _GuardedParse(parse_fn)
-    if workers > 0 and len(tasks) > 1:
-        outcomes = track_parallel_progress(guarded, list(tasks), workers, chunksize=16)
-    elif progress and len(tasks) > 0:
-        outcomes = [guarded(task) for task in track_iter_progress(list(tasks))]
-    else:
-        outcomes = [guarded(task) for task in tasks]
+    outcomes = track_progress(tasks, guarded, workers, chunksize=16, name='parsed frames',
+                              show=progress)
     infos: List[Dict[str, Any]] = []
     skipped: SkippedFrames = []
     for name, (valid, value) in zip(task_names, outcomes):

@@ -7,12 +7,14 @@ from .heightmap import compute_height_map
 from .lane_layout import LaneLayout, LaneLineSpec
 from .road_model import RoadModel, RoadProfile
 from .scenarios import SCENARIO_NAMES, ScenarioThresholds, scenario_flags
-from .scene_sampler import SegmentScene, SyntheticSceneConfig, sample_segment
+from .scene_config import SyntheticSceneConfig, apply_overrides, config_from_overrides
+from .scene_sampler import SegmentScene, sample_segment
 
 __all__ = [
     'FrameGeometry', 'FrameLane', 'LaneLayout', 'LaneLineSpec', 'RoadModel', 'RoadProfile',
     'SCENARIO_NAMES', 'ScenarioThresholds', 'SegmentScene', 'SyntheticFrame',
-    'SyntheticSceneConfig', 'compute_height_map', 'frame_geometry', 'frame_lanes',
+    'SyntheticSceneConfig', 'apply_overrides', 'compute_height_map', 'config_from_overrides',
+    'frame_geometry', 'frame_lanes',
     'generate_synthetic_openlane', 'openlane_json', 'render_frame', 'sample_segment',
     'scenario_flags', 'write_frame'
 ]

@@ -1,12 +1,13 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """Synthetic OpenLane-format dataset generator: orchestration, files and workers.
 
-Output layout (OpenLane, DATA_AND_EVALUATION.md 1.1-1.4, plus the HSDF-Lane height maps, 4)::
+Output layout (OpenLane's, plus the HSDF-Lane height maps; docs/data_preparation.md)::
 
     <out>/images/<split>/segment-<id>_with_camera_labels/<timestamp>.jpg
     <out>/lane3d_1000/<split>/segment-<id>_with_camera_labels/<timestamp>.json
     <out>/heightmap_<split>/segment-<id>_with_camera_labels/<timestamp>.npy   (2, H, W) float32
     <out>/lane3d_1000/test/1000_<case>.txt                                   validation frames
+    <out>/lane3d_1000/test/validation.txt                      every validation frame (list)
 
 Frames are grouped into segments of ``frames_per_segment`` consecutive frames of one drive. A
 segment is drawn from ``default_rng((seed, split, segment))`` and each frame's own randomness
@@ -24,15 +25,16 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 import cv2
 import numpy as np
 from mmengine.logging import print_log
-from mmengine.utils import ProgressBar
 
+from ..progress import finish_progress, make_progress
 from .annotations import FrameLane, camera_station, frame_lanes, openlane_json
 from .frame_geometry import FrameGeometry, frame_geometry
 from .heightmap import compute_height_map
 from .markings import paint_layers
 from .renderer import SurfaceBuffers, cast_surface
 from .scenarios import SCENARIO_NAMES, ScenarioThresholds, scenario_flags
-from .scene_sampler import SegmentScene, SyntheticSceneConfig, sample_segment
+from .scene_config import SyntheticSceneConfig
+from .scene_sampler import SegmentScene, sample_segment
 from .shading import shade_frame
 
 SPLITS = ('training', 'validation')
@@ -164,57 +166,26 @@ def plan_tasks(num_frames: int, frames_per_segment: int) -> List[Tuple[int, List
     return tasks
 
 
-def generate_synthetic_openlane(out_dir: str,
-                                num_train: int,
-                                num_val: int,
-                                seed: int = 0,
-                                image_size: Sequence[int] = (960, 640),
-                                workers: int = 1,
-                                scene_config: Optional[SyntheticSceneConfig] = None,
-                                bev_grid: Optional[Mapping] = None,
-                                thresholds: Optional[ScenarioThresholds] = None,
-                                progress: bool = True) -> dict:
-    """Generate a synthetic OpenLane-format dataset with height maps.
-
-    Args:
-        out_dir (str): output root (created).
-        num_train (int): number of training frames.
-        num_val (int): number of validation frames.
-        seed (int): dataset seed. Defaults to 0.
-        image_size (Sequence[int]): (width, height). Defaults to (960, 640).
-        workers (int): worker processes (1: in-process). Defaults to 1.
-        scene_config (SyntheticSceneConfig, optional): scene ranges; defaults when None.
-        bev_grid (dict, optional): BEV grid of the height maps; the paper grid when None.
-        thresholds (ScenarioThresholds, optional): scenario thresholds.
-        progress (bool): show a progress bar. Defaults to True.
-
-    Returns:
-        dict: ``frames`` per split, ``scenarios`` (name -> count of validation frames),
-        ``seconds`` and ``frames_per_second``.
-    """
-    if workers < 1:
-        raise ValueError(f'workers must be >= 1, got {workers}')
+def _check_arguments(num_train: int, num_val: int, image_size: Sequence[int],
+                     workers: int) -> Tuple[int, int]:
+    """Validate the generator's arguments; returns the (width, height) as ints."""
+    if workers < 0:
+        raise ValueError(f'workers must be >= 0 (0: in this process), got {workers}')
     if num_train < 0 or num_val < 0:
         raise ValueError(f'num_train and num_val must be >= 0, got {num_train} and {num_val}')
     if len(image_size) != 2 or min(int(v) for v in image_size) < 64:
         raise ValueError(f'image_size must be (width, height) of at least 64 x 64, got '
                          f'{tuple(image_size)}')
-    config = scene_config or SyntheticSceneConfig()
-    image_size = (int(image_size[0]), int(image_size[1]))
-    tasks = []
-    for split, count in zip(SPLITS, (num_train, num_val)):
-        for segment, frames in plan_tasks(count, config.frames_per_segment):
-            tasks.append((seed, split, segment, frames, config, image_size, out_dir,
-                          None if bev_grid is None else dict(bev_grid), thresholds))
-    total = num_train + num_val
-    os.makedirs(out_dir, exist_ok=True)
-    bar = ProgressBar(total) if progress and total else None
-    start = time.perf_counter()
+    return int(image_size[0]), int(image_size[1])
+
+
+def _run_tasks(tasks: List[Tuple], workers: int, bar) -> List[Tuple[str, Dict[str, bool]]]:
+    """Run the segment tasks in this process (``workers=0``) or in a pool of processes."""
     results: List[Tuple[str, Dict[str, bool]]] = []
     threads = cv2.getNumThreads()
     pool = None
     try:
-        if workers == 1:
+        if workers == 0:
             iterator = map(_segment_task, tasks)
         else:
             # OpenCV's thread pool does not survive fork(): a child that inherits it hangs in
@@ -231,19 +202,88 @@ def generate_synthetic_openlane(out_dir: str,
             pool.close()
             pool.join()
         cv2.setNumThreads(threads)
+    return results
+
+
+def generate_synthetic_openlane(out_dir: str,
+                                num_train: int,
+                                num_val: int,
+                                seed: int = 0,
+                                image_size: Sequence[int] = (960, 640),
+                                workers: int = 0,
+                                scene_config: Optional[SyntheticSceneConfig] = None,
+                                bev_grid: Optional[Mapping] = None,
+                                thresholds: Optional[ScenarioThresholds] = None,
+                                progress: bool = True) -> dict:
+    """Generate a synthetic OpenLane-format dataset with height maps.
+
+    Args:
+        out_dir (str): output root (created).
+        num_train (int): number of training frames.
+        num_val (int): number of validation frames.
+        seed (int): dataset seed. Defaults to 0.
+        image_size (Sequence[int]): (width, height). Defaults to (960, 640).
+        workers (int): worker processes; 0 renders in this process. Defaults to 0. The output
+            does not depend on it.
+        scene_config (SyntheticSceneConfig, optional): scene ranges; defaults when None.
+        bev_grid (dict, optional): BEV grid of the height maps; the paper grid when None.
+        thresholds (ScenarioThresholds, optional): scenario thresholds.
+        progress (bool): show progress (a bar on a terminal, log lines otherwise).
+            Defaults to True.
+
+    Returns:
+        dict: ``frames`` per split, ``scenarios`` (name -> count of validation frames),
+        ``seconds`` and ``frames_per_second``.
+    """
+    image_size = _check_arguments(num_train, num_val, image_size, workers)
+    config = scene_config or SyntheticSceneConfig()
+    tasks = []
+    for split, count in zip(SPLITS, (num_train, num_val)):
+        for segment, frames in plan_tasks(count, config.frames_per_segment):
+            tasks.append((seed, split, segment, frames, config, image_size, out_dir,
+                          None if bev_grid is None else dict(bev_grid), thresholds))
+    total = num_train + num_val
+    os.makedirs(out_dir, exist_ok=True)
+    start = time.perf_counter()
+    bar = make_progress(total, 'synthetic frames') if progress and total else None
+    results = _run_tasks(tasks, workers, bar)
+    finish_progress(bar)
     seconds = time.perf_counter() - start
     counts = write_scenario_lists(out_dir, results)
+    write_split_list(out_dir, 'validation', results)
     summary = dict(frames=dict(training=num_train, validation=num_val),
                    scenarios=counts,
                    seconds=seconds,
                    frames_per_second=total / seconds if seconds > 0 else 0.0)
     if progress:
         print_log(
-            f'\nsynthetic OpenLane: {total} frames in {seconds:.1f} s '
+            f'synthetic OpenLane: {total} frames in {seconds:.1f} s '
             f'({summary["frames_per_second"]:.1f} frames/s); validation scenarios '
             f'{counts}',
             logger='current')
     return summary
+
+
+def write_split_list(out_dir: str, split: str, results: List[Tuple[str, Dict[str, bool]]]) -> str:
+    """Write ``lane3d_1000/test/<split>.txt``: every frame of a split, in OpenLane's list format.
+
+    It selects the frames of one split for ``tools/eval_openlane.py --test-list`` when the GT
+    root holds both splits.
+
+    Args:
+        out_dir (str): output root.
+        split (str): 'training' or 'validation'.
+        results (list): (file_path, flags) per generated frame.
+
+    Returns:
+        str: the path of the list file.
+    """
+    path = osp.join(out_dir, 'lane3d_1000', 'test', f'{split}.txt')
+    os.makedirs(osp.dirname(path), exist_ok=True)
+    frames = sorted(file for file, _ in results if file.startswith(f'{split}/'))
+    with open(path, 'w') as handle:
+        handle.write(''.join(f'{frame}\n' for frame in frames))
+    return path
 
 
 def write_scenario_lists(out_dir: str, results: List[Tuple[str, Dict[str, bool]]]) -> dict:

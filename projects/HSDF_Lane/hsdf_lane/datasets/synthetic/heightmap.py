@@ -3,7 +3,8 @@
 
 The map is ``(2, H, W)`` float32 on the shared BEV grid (row 0 farthest, column 0 leftmost):
 channel 0 the ground-frame height of the road surface at each cell centre (the same frame and
-z origin as the OpenLane evaluation lanes, DATA_AND_EVALUATION.md 1.4 and 4), channel 1 a 0/1
+z origin as the OpenLane evaluation lanes: docs/frames_and_cameras.md and the height maps of
+docs/data_preparation.md), channel 1 a 0/1
 mask of the cells where the modelled surface (road, shoulders, sidewalks and verges) exists.
 Invalid cells hold height 0 and mask 0, as in the official maps.
 """

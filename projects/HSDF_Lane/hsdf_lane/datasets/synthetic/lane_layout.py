@@ -7,10 +7,10 @@ edge, optional curbs) and a two-way road (opposing lanes left of a yellow centre
 split events shift the edge lines and curbs by one lane width over a taper and start or end a
 separator line, so lanes appear or disappear.
 
-Category ids are OpenLane's (DATA_AND_EVALUATION.md 1.3).
+Category ids are OpenLane's (docs/data_preparation.md, "OpenLane").
 """
 from dataclasses import dataclass, field
-from typing import Dict, List, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -126,16 +126,121 @@ def smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def _choose(rng: np.random.Generator, options: List, weights: List[float]):
-    weights = np.asarray(weights, dtype=np.float64)
-    return options[int(rng.choice(len(options), p=weights / weights.sum()))]
+def _choose(rng: np.random.Generator, weights: Dict):
+    """A key of ``weights`` drawn with probability proportional to its weight."""
+    options = list(weights)
+    probs = np.asarray([weights[k] for k in options], dtype=np.float64)
+    return options[int(rng.choice(len(options), p=probs / probs.sum()))]
+
+
+class _LineFactory:
+    """Creates the segment's lines with shared paint parameters and per-line dash phases."""
+
+    def __init__(self, rng: np.random.Generator, cfg, n: int) -> None:
+        self.rng, self.cfg, self.n = rng, cfg, n
+        self.dash_length = rng.uniform(*cfg.dash_length_range)
+        self.dash_period = self.dash_length + rng.uniform(*cfg.dash_gap_range)
+        self.stripe_width = rng.uniform(*cfg.stripe_width_range)
+        self.stripe_gap = rng.uniform(*cfg.stripe_gap_range)
+        self.lines: List[LaneLineSpec] = []
+
+    def add(self,
+            category: int,
+            offset: float,
+            begin: float = -np.inf,
+            end: float = np.inf,
+            width: Optional[float] = None) -> LaneLineSpec:
+        """Append a line at a constant ``offset`` existing on ``[begin, end]``; returns it."""
+        line = LaneLineSpec(track_id=len(self.lines) + 1,
+                            category=category,
+                            offset=np.full(self.n, float(offset)),
+                            s_begin=begin,
+                            s_end=end,
+                            stripe_width=self.stripe_width if width is None else width,
+                            stripe_gap=self.stripe_gap,
+                            dash_length=self.dash_length,
+                            dash_period=self.dash_period,
+                            dash_phase=self.rng.uniform(0, self.dash_period),
+                            brightness=self.rng.uniform(*self.cfg.line_brightness_range))
+        self.lines.append(line)
+        return line
+
+
+def _lane_edges(rng: np.random.Generator, cfg) -> Tuple[bool, np.ndarray, float, int, int]:
+    """Road type and lane boundaries, left to right.
+
+    The centreline (d = 0) is the middle of our lanes for a divided road and the yellow centre
+    line for a two-way road.
+
+    Returns:
+        tuple: divided, (lanes + 1,) boundary offsets, the segment's lane width, the number of
+        opposing lanes and the ego lane index.
+    """
+    divided = rng.random() < cfg.divided_road_probability
+    lanes_total = int(rng.integers(cfg.lane_count_range[0], cfg.lane_count_range[1] + 1))
+    base_width = rng.uniform(*cfg.lane_width_range)
+    widths = np.clip(base_width + rng.uniform(-cfg.lane_width_jitter, cfg.lane_width_jitter,
+                                              lanes_total), *cfg.lane_width_range)
+    opposing = 0 if divided else int(rng.integers(1, max(1, lanes_total // 2) + 1))
+    edges = np.concatenate([[0.0], -np.cumsum(widths)])
+    edges = edges + 0.5 * np.sum(widths) if divided else edges - edges[opposing]
+    ego_index = int(rng.integers(opposing, lanes_total))
+    return divided, edges, base_width, opposing, ego_index
+
+
+def _painted_lines(rng: np.random.Generator, cfg, lines: _LineFactory, divided: bool,
+                   edges: np.ndarray, opposing: int):
+    """Left edge line, separators (boundary index -> line) and right edge line."""
+    left_edge = right_edge = None
+    if divided:
+        if rng.random() < cfg.edge_line_probability:
+            left_edge = lines.add(_choose(rng, cfg.divided_left_edge_categories), edges[0])
+    elif rng.random() < cfg.two_way_left_edge_factor * cfg.edge_line_probability:
+        left_edge = lines.add(2, edges[0])
+    separators: Dict[int, LaneLineSpec] = {}
+    for boundary in range(1, len(edges) - 1):
+        if not divided and boundary == opposing:
+            category = _choose(rng, cfg.centre_line_categories)
+        else:
+            category = _choose(rng, cfg.separator_categories)
+        separators[boundary] = lines.add(category, edges[boundary])
+    if rng.random() < cfg.edge_line_probability:
+        right_edge = lines.add(2, edges[-1])
+    return left_edge, separators, right_edge
+
+
+def _road_sides(rng: np.random.Generator, cfg, lines: _LineFactory, edges: np.ndarray,
+                edge_lines: Tuple) -> dict:
+    """Shoulders, curbs (categories 20/21), sidewalks and verges on both sides."""
+    n = lines.n
+    shoulder_left = rng.uniform(*cfg.shoulder_range) if edge_lines[0] else \
+        cfg.no_edge_line_shoulder
+    shoulder_right = rng.uniform(*cfg.shoulder_range) if edge_lines[1] else \
+        cfg.no_edge_line_shoulder
+    pave_left = np.full(n, edges[0] + shoulder_left)
+    pave_right = np.full(n, edges[-1] - shoulder_right)
+    curb_width = rng.uniform(*cfg.curb_width_range)
+    curb_left = lines.add(20, pave_left[0], width=curb_width) \
+        if rng.random() < cfg.curb_probability else None
+    curb_right = lines.add(21, pave_right[0], width=curb_width) \
+        if rng.random() < cfg.curb_probability else None
+    sidewalk_left = rng.uniform(*cfg.sidewalk_range) if curb_left else 0.0
+    sidewalk_right = rng.uniform(*cfg.sidewalk_range) if curb_right else 0.0
+    return dict(pave_left=pave_left,
+                pave_right=pave_right,
+                curb_left=curb_left,
+                curb_right=curb_right,
+                sidewalk_left=sidewalk_left,
+                sidewalk_right=sidewalk_right,
+                verge_left=sidewalk_left + rng.uniform(*cfg.verge_range),
+                verge_right=sidewalk_right + rng.uniform(*cfg.verge_range))
 
 
 def _merge_split(rng: np.random.Generator, s_grid: np.ndarray, cfg, feature_window: Tuple[float,
                                                                                           float],
-                 divided: bool, lanes_total: int, opposing: int, ego_index: int, width: float,
-                 edges: np.ndarray, separators: Dict[int, LaneLineSpec], sides: Dict[str,
-                                                                                     list], add):
+                 divided: bool, opposing: int, ego_index: int, width: float, edges: np.ndarray,
+                 separators: Dict[int, LaneLineSpec], sides: Dict[str, list],
+                 lines: _LineFactory):
     """Apply one merge/split event in place: a lane is added or dropped on one side.
 
     Adding a lane shifts that side's edge line and curb outwards by one lane width over a taper
@@ -146,8 +251,10 @@ def _merge_split(rng: np.random.Generator, s_grid: np.ndarray, cfg, feature_wind
         tuple: the event ``dict(kind, s, taper)``, the (possibly moved) ego lane index and the
         (n,) lateral shift of that side's pavement edge.
     """
-    kind = _choose(rng, ['add_right', 'drop_right', 'add_left', 'drop_left'],
-                   [0.4, 0.4, 0.1 if divided else 0.0, 0.1 if divided else 0.0])
+    lanes_total = len(edges) - 1
+    kinds = {kind: (weight if divided or kind.endswith('right') else 0.0)
+             for kind, weight in cfg.merge_split_kinds.items()}
+    kind = _choose(rng, kinds)
     right = kind.endswith('right')
     side_lanes = lanes_total - opposing if right else lanes_total
     if kind.startswith('drop') and side_lanes < 2:
@@ -160,7 +267,7 @@ def _merge_split(rng: np.random.Generator, s_grid: np.ndarray, cfg, feature_wind
     ramp = smoothstep((s_grid - event_s) / taper)
     if adding:
         shift = outward * width * ramp
-        add(1, edges[-1] if right else edges[0], begin=feature_s)
+        lines.add(1, edges[-1] if right else edges[0], begin=feature_s)
     else:
         shift = -outward * width * ramp
         separators[lanes_total - 1 if right else 1].s_end = event_s
@@ -176,7 +283,7 @@ def _merge_split(rng: np.random.Generator, s_grid: np.ndarray, cfg, feature_wind
 
 def build_layout(rng: np.random.Generator, s_grid: np.ndarray, cfg,
                  feature_window: Tuple[float, float]) -> LaneLayout:
-    """Sample a lane layout on the road ``s`` grid.
+    """Sample a lane layout on the road ``s`` grid: lanes, paint, road sides, merge/split.
 
     Args:
         rng (np.random.Generator): the segment's generator.
@@ -189,97 +296,31 @@ def build_layout(rng: np.random.Generator, s_grid: np.ndarray, cfg,
         LaneLayout: lines and boundaries.
     """
     n = len(s_grid)
-    divided = rng.random() < cfg.divided_road_probability
-    lanes_total = int(rng.integers(cfg.lane_count_range[0], cfg.lane_count_range[1] + 1))
-    base_width = rng.uniform(*cfg.lane_width_range)
-    widths = np.clip(base_width + rng.uniform(-0.15, 0.15, lanes_total), *cfg.lane_width_range)
-    if divided:
-        opposing = 0
-    else:
-        opposing = int(rng.integers(1, max(1, lanes_total // 2) + 1))
-    # Lane boundaries from left to right. The centreline (d = 0) is the middle of our lanes for a
-    # divided road and the yellow centre line for a two-way road.
-    edges = np.concatenate([[0.0], -np.cumsum(widths)])
-    edges = edges + 0.5 * np.sum(widths) if divided else edges - edges[opposing]
-    ego_index = int(rng.integers(opposing, lanes_total))
-    dash_length = rng.uniform(*cfg.dash_length_range)
-    dash_period = dash_length + rng.uniform(*cfg.dash_gap_range)
-    stripe_width = rng.uniform(*cfg.stripe_width_range)
-    stripe_gap = rng.uniform(0.1, 0.2)
-    lines: List[LaneLineSpec] = []
-
-    def add(category: int,
-            offset: float,
-            begin: float = -np.inf,
-            end: float = np.inf,
-            width: float = stripe_width) -> LaneLineSpec:
-        line = LaneLineSpec(track_id=len(lines) + 1,
-                            category=category,
-                            offset=np.full(n, float(offset)),
-                            s_begin=begin,
-                            s_end=end,
-                            stripe_width=width,
-                            stripe_gap=stripe_gap,
-                            dash_length=dash_length,
-                            dash_period=dash_period,
-                            dash_phase=rng.uniform(0, dash_period),
-                            brightness=rng.uniform(0.75, 1.0))
-        lines.append(line)
-        return line
-
-    left_edge_line = right_edge_line = None
-    if divided:
-        if rng.random() < cfg.edge_line_probability:
-            left_edge_line = add(_choose(rng, [8, 2], [0.7, 0.3]), edges[0])
-    else:
-        if rng.random() < 0.5 * cfg.edge_line_probability:
-            left_edge_line = add(2, edges[0])
-    separators: Dict[int, LaneLineSpec] = {}
-    for boundary in range(1, lanes_total):
-        if not divided and boundary == opposing:
-            category = _choose(rng, [10, 8, 7, 9, 11, 12], [0.45, 0.15, 0.15, 0.1, 0.075, 0.075])
-            separators[boundary] = add(category, edges[boundary])
-        else:
-            category = _choose(rng, [1, 2, 4, 3, 5, 6], [0.8, 0.06, 0.05, 0.03, 0.03, 0.03])
-            separators[boundary] = add(category, edges[boundary])
-    if rng.random() < cfg.edge_line_probability:
-        right_edge_line = add(2, edges[-1])
-    shoulder_left = rng.uniform(*cfg.shoulder_range) if left_edge_line else 0.3
-    shoulder_right = rng.uniform(*cfg.shoulder_range) if right_edge_line else 0.3
-    pave_left = np.full(n, edges[0] + shoulder_left)
-    pave_right = np.full(n, edges[-1] - shoulder_right)
-    curb_width = rng.uniform(0.25, 0.4)
-    curb_left = add(20, pave_left[0], width=curb_width) if rng.random() < cfg.curb_probability \
-        else None
-    curb_right = add(21, pave_right[0], width=curb_width) if rng.random() < cfg.curb_probability \
-        else None
-    sidewalk_left = rng.uniform(*cfg.sidewalk_range) if curb_left else 0.0
-    sidewalk_right = rng.uniform(*cfg.sidewalk_range) if curb_right else 0.0
-    verge_left = sidewalk_left + rng.uniform(*cfg.verge_range)
-    verge_right = sidewalk_right + rng.uniform(*cfg.verge_range)
+    divided, edges, base_width, opposing, ego_index = _lane_edges(rng, cfg)
+    lines = _LineFactory(rng, cfg, n)
+    left_edge, separators, right_edge = _painted_lines(rng, cfg, lines, divided, edges, opposing)
+    sides = _road_sides(rng, cfg, lines, edges, (left_edge, right_edge))
+    pave_left, pave_right = sides['pave_left'], sides['pave_right']
     centres = 0.5 * (edges[:-1] + edges[1:])
-    lane_centres = np.repeat(centres[:, None], n, axis=1)
     events: List[dict] = []
     if rng.random() < cfg.merge_split_probability:
-        sides = dict(left=[left_edge_line, curb_left], right=[right_edge_line, curb_right])
+        moved = dict(left=[left_edge, sides['curb_left']], right=[right_edge, sides['curb_right']])
         event, ego_index, shift = _merge_split(rng, s_grid, cfg, feature_window, divided,
-                                               lanes_total, opposing, ego_index, base_width, edges,
-                                               separators, sides, add)
+                                               opposing, ego_index, base_width, edges,
+                                               separators, moved, lines)
         events.append(event)
         if event['kind'].endswith('right'):
             pave_right = pave_right + shift
         else:
             pave_left = pave_left + shift
-    corridor_left = pave_left + verge_left
-    corridor_right = pave_right - verge_right
-    return LaneLayout(lines=lines,
+    return LaneLayout(lines=lines.lines,
                       pave_left=pave_left,
                       pave_right=pave_right,
-                      corridor_left=corridor_left,
-                      corridor_right=corridor_right,
-                      sidewalk_left=sidewalk_left,
-                      sidewalk_right=sidewalk_right,
+                      corridor_left=pave_left + sides['verge_left'],
+                      corridor_right=pave_right - sides['verge_right'],
+                      sidewalk_left=sides['sidewalk_left'],
+                      sidewalk_right=sides['sidewalk_right'],
                       ego_lane_centre=np.full(n, centres[ego_index]),
-                      lane_centres=lane_centres,
+                      lane_centres=np.repeat(centres[:, None], n, axis=1),
                       divided=divided,
                       events=events)

@@ -82,6 +82,34 @@ def _coverage(value: np.ndarray, footprint: np.ndarray) -> np.ndarray:
     return np.clip(value / footprint + 0.5, 0.0, 1.0)
 
 
+def _line_coverage(line, s: np.ndarray, rel: np.ndarray, lateral_fp: np.ndarray,
+                   along_fp: np.ndarray) -> np.ndarray:
+    """(k,) paint coverage of one line's stripes and dashes, cut at its begin and end.
+
+    Args:
+        line (LaneLineSpec): the line.
+        s (np.ndarray): (k,) stations of the candidate pixels.
+        rel (np.ndarray): (k,) lateral offsets from the line centre.
+        lateral_fp (np.ndarray): (k,) pixel footprint across the road (m).
+        along_fp (np.ndarray): (k,) pixel footprint along the road (m).
+    """
+    half = 0.5 * line.stripe_width
+    coverage = np.zeros(len(s), dtype=np.float64)
+    for stripe_offset, dashed in line.stripes():
+        stripe = _coverage(half - np.abs(rel - stripe_offset), lateral_fp)
+        if dashed:
+            phase = np.mod(s - line.dash_phase, line.dash_period)
+            phase = np.where(phase > 0.5 * (line.dash_length + line.dash_period),
+                             phase - line.dash_period, phase)
+            stripe = stripe * _coverage(np.minimum(phase, line.dash_length - phase), along_fp)
+        coverage = np.maximum(coverage, stripe)
+    if np.isfinite(line.s_begin):
+        coverage *= _coverage(s - line.s_begin, along_fp)
+    if np.isfinite(line.s_end):
+        coverage *= _coverage(line.s_end - s, along_fp)
+    return coverage
+
+
 def paint_layers(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
                  camera_station: float) -> List[dict]:
     """Coverage of every line's paint (and curb) on the pixels of the surface buffers.
@@ -122,19 +150,7 @@ def paint_layers(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffe
         lateral_fp = z / fx
         along_fp = np.maximum(lateral_fp, z * z / (fy * camera_height))
         half = 0.5 * line.stripe_width
-        coverage = np.zeros(len(indices), dtype=np.float64)
-        for stripe_offset, dashed in line.stripes():
-            stripe = _coverage(half - np.abs(rel - stripe_offset), lateral_fp)
-            if dashed:
-                phase = np.mod(s - line.dash_phase, line.dash_period)
-                phase = np.where(phase > 0.5 * (line.dash_length + line.dash_period),
-                                 phase - line.dash_period, phase)
-                stripe = stripe * _coverage(np.minimum(phase, line.dash_length - phase), along_fp)
-            coverage = np.maximum(coverage, stripe)
-        if np.isfinite(line.s_begin):
-            coverage *= _coverage(s - line.s_begin, along_fp)
-        if np.isfinite(line.s_end):
-            coverage *= _coverage(line.s_end - s, along_fp)
+        coverage = _line_coverage(line, s, rel, lateral_fp, along_fp)
         material = line.colour
         layers.append(
             dict(indices=indices,

@@ -115,6 +115,43 @@ def horizon_rows(geom: FrameGeometry, width: int) -> np.ndarray:
     return (intrinsic[1, 2] - intrinsic[1, 1] * vertical / rotation[2, 1]).astype(np.float32)
 
 
+def _row_lookup(rows: np.ndarray, height: int):
+    """Where every image row below the road's top meets the depth samples of each column.
+
+    A pixel row is covered by the first depth sample whose running minimum row reaches it;
+    the surface attributes there are interpolated between that sample and the one before.
+
+    Args:
+        rows (np.ndarray): (C, K) image rows of the depth samples per cast column (near first).
+        height (int): image height.
+
+    Returns:
+        tuple: ``top`` (first road row), (C, R) ``sky`` mask, (C, R) flat ``low`` and ``high``
+        sample indices and (C, R) float32 ``frac`` between them; R rows, bottom row first.
+    """
+    num_columns, count_k = rows.shape
+    reach = np.minimum.accumulate(rows, axis=1)
+    top = int(np.clip(np.floor(reach[:, -1].min()), 0, height))
+    pixel_rows = np.arange(height - 1, top - 1, -1, dtype=np.float64)
+    big = 8.0 * (height + 16)
+    offsets = big * np.arange(num_columns)[:, None]
+    keys = (offsets - np.clip(reach, -0.3 * big, 0.3 * big)).ravel()
+    queries = (offsets - pixel_rows[None, :]).ravel()
+    hit = np.searchsorted(keys, queries, side='left').reshape(num_columns, -1) - \
+        np.arange(num_columns)[:, None] * count_k
+    sky = hit >= count_k
+    upper = np.clip(hit, 1, count_k - 1)
+    lower = np.where(sky, count_k - 1, upper - 1)
+    base = np.arange(num_columns)[:, None] * count_k
+    flat_rows = rows.ravel()
+    row_low, row_high = flat_rows.take(base + lower), flat_rows.take(base + upper)
+    frac = np.clip((row_low - pixel_rows[None, :].astype(np.float32)) /
+                   np.maximum(row_low - row_high, np.float32(1e-6)), 0, 1).astype(np.float32)
+    frac[hit <= 0] = 0.0
+    lower[hit <= 0] = 0
+    return top, sky, base + lower, base + upper, frac
+
+
 def cast_surface(scene: SegmentScene,
                  geom: FrameGeometry,
                  column_stride: Optional[int] = None,
@@ -142,27 +179,7 @@ def cast_surface(scene: SegmentScene,
     inverse_depth = np.linspace(1.0 / near, 1.0 / far, count)
     depths = 1.0 / inverse_depth
     rows, s, d, shade = _surface_samples(scene, geom, columns, depths)
-    reach = np.minimum.accumulate(rows, axis=1)
-    top = int(np.clip(np.floor(reach[:, -1].min()), 0, height))
-    pixel_rows = np.arange(height - 1, top - 1, -1, dtype=np.float64)
-    big = 8.0 * (height + 16)
-    offsets = big * np.arange(num_columns)[:, None]
-    keys = (offsets - np.clip(reach, -0.3 * big, 0.3 * big)).ravel()
-    queries = (offsets - pixel_rows[None, :]).ravel()
-    count_k = len(depths)
-    hit = np.searchsorted(keys, queries, side='left').reshape(num_columns, -1) - \
-        np.arange(num_columns)[:, None] * count_k
-    sky = hit >= count_k
-    upper = np.clip(hit, 1, count_k - 1)
-    lower = np.where(sky, count_k - 1, upper - 1)
-    base = np.arange(num_columns)[:, None] * count_k
-    flat_rows = rows.ravel()
-    row_low, row_high = flat_rows.take(base + lower), flat_rows.take(base + upper)
-    frac = np.clip((row_low - pixel_rows[None, :].astype(np.float32)) /
-                   np.maximum(row_low - row_high, np.float32(1e-6)), 0, 1).astype(np.float32)
-    frac[hit <= 0] = 0.0
-    lower[hit <= 0] = 0
-    low, high = base + lower, base + upper
+    top, sky, low, high, frac = _row_lookup(rows, height)
 
     def pick(values: np.ndarray) -> np.ndarray:
         flat = values.ravel()

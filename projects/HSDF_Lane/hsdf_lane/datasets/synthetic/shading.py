@@ -101,26 +101,9 @@ def _background(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffer
     return background, first, last
 
 
-def shade_frame(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
-                layers: List[dict], rng: np.random.Generator) -> np.ndarray:
-    """Colour image of one frame.
-
-    Args:
-        scene (SegmentScene): the segment.
-        geom (FrameGeometry): the frame's poses.
-        buffers (SurfaceBuffers): the ray-cast surface.
-        layers (list[dict]): paint coverage from :func:`markings.paint_layers`.
-        rng (np.random.Generator): the frame's generator (noise offsets, rain).
-
-    Returns:
-        np.ndarray: (H, W, 3) uint8 BGR image.
-    """
-    assets = segment_assets(scene)
-    width, height = scene.image_size
-    materials, weather, layout = scene.materials, scene.weather, scene.layout
-    top = buffers.top
-    station, offset, depth = buffers.station, buffers.offset, buffers.depth
-    inverse_fp = np.float32(geom.intrinsic[0, 0]) / depth
+def _surface_masks(scene: SegmentScene, buffers: SurfaceBuffers, inverse_fp: np.ndarray):
+    """(Hr, W) coverage of asphalt (between the paved edges) and concrete (sidewalks)."""
+    layout, station, offset = scene.layout, buffers.station, buffers.offset
     pave_left = _edge(scene, layout.pave_left, station)
     pave_right = _edge(scene, layout.pave_right, station)
     inside_left = _inside(pave_left - offset, inverse_fp)
@@ -133,6 +116,13 @@ def shade_frame(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffer
     if layout.sidewalk_right > 0:
         concrete += (1 - inside_right) * _inside(offset - pave_right + layout.sidewalk_right,
                                                  inverse_fp)
+    return asphalt, concrete
+
+
+def _road_textures(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers):
+    """(Hr, W) fine grain and (Hr, W, 2) coarse raster (albedo, shadow) at the pixels."""
+    assets = segment_assets(scene)
+    station, offset = buffers.station, buffers.offset
     # Texture coordinates measured from a whole number of tiles near the camera keep the
     # grain fixed to the road; folding them into one tile keeps cv2.remap on its fast path.
     tile = FINE_SIZE / FINE_TEXELS_PER_METRE
@@ -147,6 +137,20 @@ def shade_frame(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffer
                        ((station - scene.road.s_start) / scene.road.step).astype(np.float32),
                        cv2.INTER_LINEAR,
                        borderMode=cv2.BORDER_REPLICATE)
+    return grain, coarse
+
+
+def _surface_colour(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers) -> dict:
+    """Lit, fogged colour of the bare surface and what the paint pass needs.
+
+    Returns:
+        dict: ``colour`` (Hr, W, 3) float32, ``paint_gain``, ``haze`` and ``grain`` (Hr, W).
+    """
+    materials, weather = scene.materials, scene.weather
+    depth = buffers.depth
+    inverse_fp = np.float32(geom.intrinsic[0, 0]) / depth
+    asphalt, concrete = _surface_masks(scene, buffers, inverse_fp)
+    grain, coarse = _road_textures(scene, geom, buffers)
     strength = materials['texture_strength'] * (1.0 + 1.5 * (1.0 - asphalt - concrete))
     luminance = 1.0 + strength * grain * np.exp(depth * np.float32(-1.0 / 30.0)) + coarse[..., 0]
     light = _light(scene, geom, buffers, coarse[..., 1])
@@ -164,9 +168,17 @@ def shade_frame(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffer
     # cv2.transform pass over the stacked per-pixel weights.
     mixing = np.stack([tarmac - verge, concrete_colour - verge, verge, fog], axis=1)
     colour = cv2.transform(cv2.merge([asphalt * gain, concrete * gain, gain, haze]), mixing)
-    flat = colour.reshape(-1, 3)
-    paint_gain = (light * transmit).ravel()
-    flat_haze, flat_grain = haze.ravel(), grain.ravel()
+    return dict(colour=colour, paint_gain=light * transmit, haze=haze, grain=grain)
+
+
+def _paint(scene: SegmentScene, surface: dict, layers: List[dict]) -> None:
+    """Blend the paint and curb layers into ``surface['colour']`` in place."""
+    materials, weather = scene.materials, scene.weather
+    flat = surface['colour'].reshape(-1, 3)
+    paint_gain = surface['paint_gain'].ravel()
+    flat_haze, flat_grain = surface['haze'].ravel(), surface['grain'].ravel()
+    fog = np.asarray(weather.fog_colour, dtype=np.float32)
+    concrete_colour = np.asarray(materials['concrete'], dtype=np.float32) * 255.0
     retro = 2.5 if weather.headlights else 1.0
     for layer in layers:
         indices, coverage = layer['indices'], layer['coverage'][:, None]
@@ -182,6 +194,14 @@ def shade_frame(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffer
             paint = (np.asarray(materials[material], dtype=np.float32) *
                      (255.0 * layer['brightness'] * retro) * (wear * paint_gain[indices])[:, None])
         flat[indices] = flat[indices] * (1.0 - coverage) + (paint + fogged) * coverage
+
+
+def _compose(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
+             colour: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Sensor noise, sky and hills above the road; returns the (H, W, 3) uint8 image."""
+    assets = segment_assets(scene)
+    width, height = scene.image_size
+    top = buffers.top
     oy, ox = (int(v) for v in rng.integers(0, NOISE_MARGIN, 2))
     noise = assets['noise'][oy:oy + height, ox:ox + width]
     background, first, last = _background(scene, geom, buffers, noise)
@@ -195,20 +215,41 @@ def shade_frame(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffer
     if top > first:
         image[first:top] = cv2.convertScaleAbs(background[:top - first])
     image[top:] = cv2.convertScaleAbs(colour)
+    return image
+
+
+def shade_frame(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
+                layers: List[dict], rng: np.random.Generator) -> np.ndarray:
+    """Colour image of one frame: surface, paint, sky and noise, then rain and blur.
+
+    Args:
+        scene (SegmentScene): the segment.
+        geom (FrameGeometry): the frame's poses.
+        buffers (SurfaceBuffers): the ray-cast surface.
+        layers (list[dict]): paint coverage from :func:`markings.paint_layers`.
+        rng (np.random.Generator): the frame's generator (noise offsets, rain).
+
+    Returns:
+        np.ndarray: (H, W, 3) uint8 BGR image.
+    """
+    surface = _surface_colour(scene, geom, buffers)
+    _paint(scene, surface, layers)
+    image = _compose(scene, geom, buffers, surface['colour'], rng)
+    weather = scene.weather
     if weather.kind == 'rain':
-        _rain_streaks(image, rng, weather)
+        _rain_streaks(image, rng, weather, scene.config)
     if weather.kind in ('rain', 'fog'):
         image = cv2.GaussianBlur(image, (3, 3), 0.8)
     return image
 
 
-def _rain_streaks(image: np.ndarray, rng: np.random.Generator, weather) -> None:
-    """Draw thin, slanted rain streaks in place."""
+def _rain_streaks(image: np.ndarray, rng: np.random.Generator, weather, cfg) -> None:
+    """Draw thin, slanted rain streaks in place (count, length, slant from ``cfg``)."""
     height, width = image.shape[:2]
-    count = int(rng.integers(80, 220))
+    count = int(rng.integers(*cfg.rain_streak_count_range))
     start = rng.uniform([0, 0], [width, height], (count, 2))
-    length = rng.uniform(8.0, 28.0, count)
-    slant = rng.uniform(-0.3, 0.1)
+    length = rng.uniform(*cfg.rain_streak_length_range, count)
+    slant = rng.uniform(*cfg.rain_streak_slant_range)
     end = start + np.stack([length * slant, length], axis=1)
     colour = tuple(float(c) + 22.0 for c in weather.fog_colour)
     for a, b in zip(start.astype(np.int32), end.astype(np.int32)):
