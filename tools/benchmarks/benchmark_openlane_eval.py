@@ -16,7 +16,8 @@ unmodified in a fresh process, ``LaneEval.bench_one_submit`` on the same files, 
 metrics must equal ours). Without ``--kit`` the kit's figures quoted in ``docs/evaluation.md``
 are used and every line says "quoted". ortools >= 9.8 dropped the ``pywrapgraph`` module the
 kit imports; the runner then registers one whose ``SimpleMinCostFlow`` is the current class
-with the old method names bound to the same C++ methods (no extra Python call per arc).
+with the old method names bound to the same C++ methods (no extra Python call per arc), and
+NumPy >= 1.24 dropped ``np.int``, which the runner restores as ``int``.
 
 ``--baseline PATH`` also times another checkout's ``tools/eval_openlane.py`` (before / after
 a change, interleaved in one run). ``--no-enumeration`` also times the CLI with the enumeration of small tied assignments turned
@@ -156,8 +157,11 @@ def _tree_rss_kb(pid: int) -> int:
 #: Runs the official kit in a fresh process: argv = kit dir, GT root, prediction root, list.
 KIT_RUNNER = r"""
 import argparse, json, sys, types
+import numpy as np
 kit, gt_dir, pred_dir, test_list = sys.argv[1:5]
 sys.path.insert(0, kit)
+if not hasattr(np, 'int'):  # removed in NumPy 1.24; the kit's MinCostFlow.py uses it
+    np.int = int
 try:
     from ortools.graph import pywrapgraph
 except ImportError:  # ortools >= 9.8: the same solver under its current names

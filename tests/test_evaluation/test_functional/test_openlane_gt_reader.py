@@ -110,20 +110,26 @@ def test_full_precision_numbers_are_correctly_rounded():
 
 
 @pytest.mark.parametrize(
-    'edit',
+    'edit,declined',
     [
-        lambda s: s.replace('"validation/', '"valid\\u0061tion/'),  # escapes outside arrays
-        lambda s: s.replace('"xyz":[[4.0', '"xyz":[[4e0'),  # exponent
-        lambda s: s.replace('"uv":[[', '"uv":[["a]",', 1),  # strings inside skipped arrays
-        lambda s: s.replace('"file_path":"validation', '"file_path":"a\\"xyz\\": [1]\\"validation',
-                            1),  # a lane-array key inside a string
-        lambda s: s.replace('{"extrinsic"', '{"a\\"xyz": [1], "extrinsic"', 1),  # ... in a key
+        (lambda s: s.replace('"validation/', '"valid\\u0061tion/'), False),  # an escape
+        (lambda s: s.replace('"xyz":[[4.0', '"xyz":[[4e0'), False),  # exponent
+        (lambda s: s.replace('{"extrinsic"', '{"meta":{"xyz":[[1],[2]]},"extrinsic"', 1),
+         False),  # an unrelated "xyz" key
+        (lambda s: s.replace('"uv":[[', '"uv":[["a]",', 1), True),  # strings in skipped arrays
+        (lambda s: s.replace('"file_path":"validation', '"file_path":"a\\"xyz\\": [1]\\"validation',
+                             1), False),  # a lane-array key inside a string
+        (lambda s: s.replace('{"extrinsic"', '{"a\\"xyz": [1], "extrinsic"', 1), True),  # a key
+        (lambda s: s.replace('"validation/', '"\\u0000validation/'), True),  # placeholder text
     ])
-def test_unusual_but_valid_files_read_like_json(edit):
+def test_unusual_but_valid_files_read_like_json(monkeypatch, edit, declined):
+    monkeypatch.delenv(fast_path.STRICT_ENV, raising=False)
     content = edit(
         json.dumps(make_gt(PREFIXES[:1], np.random.default_rng(1), decimals=3),
                    separators=(',', ':'))).encode()
+    fast_path.take_counts()
     assert_same(read_openlane_gt(content, 'b.json'), reference(content))
+    assert fast_path.take_counts()[0] == ({'gt_scanner_declined': 1} if declined else {})
 
 
 @pytest.mark.parametrize('edit,message', [
