@@ -20,8 +20,8 @@ with the old method names bound to the same C++ methods (no extra Python call pe
 NumPy >= 1.24 dropped ``np.int``, which the runner restores as ``int``.
 
 ``--baseline PATH`` also times another checkout's ``tools/eval_openlane.py`` (before / after
-a change, interleaved in one run). ``--no-enumeration`` also times the CLI with the enumeration of small tied assignments turned
-off (every tied frame goes to OR-Tools), to measure what that shortcut is worth.
+a change). The settings of a set are timed round-robin (one run of each, ``--repeats`` times), so
+that load from other processes spreads over all of them.
 
 Example::
 
@@ -190,19 +190,10 @@ print('KIT_STATS ' + json.dumps([float(value) for value in stats]))
 KIT_KEYS = ('F1', 'recall', 'precision', 'category_accuracy', 'x_error_close', 'x_error_far',
             'z_error_close', 'z_error_far', 'recall_tp', 'precision_tp', 'category_hits',
             'gt_count', 'pred_count', 'match_count')
-#: Our CLI with the enumeration of small tied assignments turned off (all ties to OR-Tools).
-NO_ENUMERATION = ('import runpy, sys; '
-                  'from projects.HSDF_Lane.hsdf_lane_core.evaluation import lane_matching; '
-                  'lane_matching.MAX_ENUMERATED_ASSIGNMENTS = 0; '
-                  'sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name="__main__")')
-
-
-def cli_command(root: str, workers: int, out: str, enumeration: bool = True,
+def cli_command(root: str, workers: int, out: str,
                 script: str = osp.join(REPO_ROOT, 'tools', 'eval_openlane.py')) -> list:
     """The CLI call (``script``: this checkout's or a baseline's) that evaluates ``root``."""
-    prefix = [sys.executable, script] if enumeration else [sys.executable, '-c',
-                                                            NO_ENUMERATION, script]
-    return prefix + [
+    return [sys.executable, script] + [
         '--gt-dir', osp.join(root, 'gt'), '--pred-dir', osp.join(root, 'pred'), '--test-list',
         osp.join(root, 'test_list.txt'), '--workers', str(workers), '--no-progress', '--out', out
     ]
@@ -295,19 +286,27 @@ def quoted_kit(num_frames: int) -> KitFigure:
                      'QUOTED (docs/evaluation.md), not measured')
 
 
-def time_setting(root: str, workers: int, repeats: int, enumeration: bool,
-                 script: str) -> dict:
-    """Best / median wall, median CPU, peak memory and metrics of one CLI setting."""
-    out = osp.join(root, f'metrics_{workers}_{int(enumeration)}_{abs(hash(script))}.json')
-    command = cli_command(root, workers, out, enumeration, script)
-    runs = [time_cli(command) for _ in range(repeats)]
-    with open(out) as handle:
-        metrics = json.load(handle)
-    return dict(best=min(run[0] for run in runs),
-                median=statistics.median(run[0] for run in runs),
-                cpu=statistics.median(run[1] for run in runs),
-                peak=peak_rss_mb(command),
-                metrics=metrics)
+def time_settings(root: str, settings: list, repeats: int) -> list:
+    """Best / median wall, median CPU, peak memory and metrics of each CLI setting
+    ``(workers, script)``, timed round-robin."""
+    commands = [
+        cli_command(root, workers, osp.join(root, f'metrics_{idx}.json'), script)
+        for idx, (workers, script) in enumerate(settings)
+    ]
+    runs = [[] for _ in settings]
+    for _ in range(repeats):
+        for command, setting_runs in zip(commands, runs):
+            setting_runs.append(time_cli(command))
+    timings = []
+    for idx, (command, setting_runs) in enumerate(zip(commands, runs)):
+        with open(osp.join(root, f'metrics_{idx}.json')) as handle:
+            metrics = json.load(handle)
+        timings.append(dict(best=min(run[0] for run in setting_runs),
+                            median=statistics.median(run[0] for run in setting_runs),
+                            cpu=statistics.median(run[1] for run in setting_runs),
+                            peak=peak_rss_mb(command),
+                            metrics=metrics))
+    return timings
 
 
 def _row(num_frames: int, size: float, label: str, timing: dict, kit: KitFigure) -> str:
@@ -326,24 +325,22 @@ def bench_set(args, work_dir: str, num_frames: int) -> list:
         write_set(root, num_frames)
     size = _gt_megabytes(root)
     ours = osp.join(REPO_ROOT, 'tools', 'eval_openlane.py')
-    settings = [(workers, True, ours) for workers in args.workers]
-    settings += [(w, False, ours) for w in args.workers] if args.no_enumeration else []
-    settings += [(w, True, args.baseline) for w in args.workers] if args.baseline else []
+    settings = [(workers, ours) for workers in args.workers]
+    settings += [(w, args.baseline) for w in args.workers] if args.baseline else []
     timings, reference = {}, None
-    for workers, enumeration, script in settings:
-        timing = time_setting(root, workers, args.repeats, enumeration, script)
+    for setting, timing in zip(settings, time_settings(root, settings, args.repeats)):
         metrics = {key: timing['metrics'][key] for key in KIT_KEYS + ('frames', )}
         reference = reference or metrics
         if metrics != reference:
-            raise RuntimeError(f'{num_frames} frames, {workers} workers, enumeration '
-                               f'{enumeration}, {script}: metrics differ from the first setting')
-        timings[(workers, enumeration, script)] = timing
+            raise RuntimeError(f'{num_frames} frames, setting {setting}: metrics differ from '
+                               'the first setting')
+        timings[setting] = timing
     kit = (measure_kit(args.kit, root, args.kit_repeats, reference)
            if args.kit else quoted_kit(num_frames))
     rows = [
         _row(num_frames, size, ('baseline ' if script != ours else '') +
-             f'{workers} worker{"s" * (workers > 1)}' + ('' if enumeration else ' no-enum'),
-             timing, kit) for (workers, enumeration, script), timing in timings.items()
+             f'{workers} worker{"s" * (workers > 1)}', timing, kit)
+        for (workers, script), timing in timings.items()
     ]
     branches = timings[settings[0]]['metrics'].get('branches', {})
     rows.append(f'{"":>6} official kit ({kit.label}): {kit.seconds[0]:.2f}'
@@ -360,9 +357,6 @@ def main() -> None:
     parser.add_argument('--repeats', type=int, default=5, help='timed runs per setting')
     parser.add_argument('--kit', help="the official kit's lane3d folder (eval_3D_lane.py)")
     parser.add_argument('--kit-repeats', type=int, default=1, help='timed runs of the kit')
-    parser.add_argument('--no-enumeration',
-                        action='store_true',
-                        help='also time the CLI without the tied-assignment enumeration')
     parser.add_argument('--baseline',
                         help="another checkout's tools/eval_openlane.py, timed alongside")
     parser.add_argument('--work-dir', help='where to write the sets (default: a temp dir)')

@@ -1,7 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """The batched assignment equals OR-Tools frame by frame and skips it only when provable."""
-import itertools
-
 import numpy as np
 import pytest
 
@@ -37,12 +35,12 @@ def test_unique_optima_need_no_solver(solver_calls):
     assert solver_calls == []
 
 
-def test_shared_partners_with_a_unique_optimum_are_enumerated(solver_calls):
+def test_shared_partners_go_to_the_solver_and_match_it(solver_calls):
     # Both rows prefer column 0, but (0, 1) + (1, 0) = 3 is the only optimum.
     assert assigned([[1, 2], [1, 100]]) == [(0, 1), (1, 0)]
-    # G > P with a tied column minimum: the enumeration over rows finds the single optimum.
+    # G > P with a tied column minimum.
     assert assigned([[2, 9], [2, 1], [7, 7]]) == [(0, 0), (1, 1)]
-    assert solver_calls == []
+    assert solver_calls == [(2, 2), (3, 2)]
 
 
 def test_several_optima_and_negative_costs_go_to_the_solver(solver_calls):
@@ -50,42 +48,6 @@ def test_several_optima_and_negative_costs_go_to_the_solver(solver_calls):
         gt_idx, pred_idx, _ = ORTOOLS(np.array(cost))
         assert assigned(cost) == list(zip(gt_idx.tolist(), pred_idx.tolist()))
     assert len(solver_calls) == 4
-
-
-def _all_optima(cost):
-    """Brute force: the set of optimal assignments (as sorted pair tuples) of ``cost``."""
-    num_gt, num_pred = cost.shape
-    candidates = []
-    if num_gt <= num_pred:
-        for cols in itertools.permutations(range(num_pred), num_gt):
-            candidates.append(tuple(zip(range(num_gt), cols)))
-    else:
-        for rows in itertools.permutations(range(num_gt), num_pred):
-            candidates.append(tuple(sorted(zip(rows, range(num_pred)))))
-    totals = [sum(int(cost[i, j]) for i, j in pairs) for pairs in candidates]
-    return {pairs for pairs, total in zip(candidates, totals) if total == min(totals)}
-
-
-def test_enumeration_answers_exactly_the_unique_optima():
-    rng = np.random.default_rng(1)
-    answered = 0
-    for _ in range(400):
-        shape = tuple(int(v) for v in rng.integers(1, 7, 2))
-        cost = rng.integers(0, int(rng.choice([4, 30, 300])), shape)
-        optima = _all_optima(cost)
-        result = lane_matching.enumerated_unique_optimum(cost)
-        if len(optima) > 1:
-            assert result is None
-            continue
-        assert result is not None
-        pairs = tuple(zip(result[0].tolist(), result[1].tolist()))
-        gt_idx, pred_idx, _ = ORTOOLS(cost)
-        assert pairs == next(iter(optima)) == tuple(zip(gt_idx.tolist(), pred_idx.tolist()))
-        answered += 1
-    assert 50 < answered < 390
-    # Too many candidates (9 x 9 = 362,880) or costs outside the safe range: not answered.
-    assert lane_matching.enumerated_unique_optimum(np.diag(np.arange(9)) + 100) is None
-    assert lane_matching.enumerated_unique_optimum(np.array([[2**40, 1]])) is None
 
 
 def test_batch_equals_ortools_frame_by_frame(solver_calls):
@@ -108,8 +70,8 @@ def test_batch_equals_ortools_frame_by_frame(solver_calls):
                 expected += (start + gt_idx * num_cols + pred_idx).tolist()
             start += cost.size
         assert pairs.tolist() == sorted(expected) and not unsolved.any()
-    # The shortcuts answered most frames; those with several optima went to OR-Tools.
-    assert 0.02 * expected_calls < len(solver_calls) < 0.5 * expected_calls
+    # The shortcut answered many frames; the others went to OR-Tools.
+    assert 0.05 * expected_calls < len(solver_calls) < 0.8 * expected_calls
 
 
 def test_frames_outside_the_mask_get_no_pairs(solver_calls):

@@ -13,17 +13,12 @@ Most frames need no solver at all: when ``G <= P`` and every GT row has a *uniqu
 in pairwise different columns, the flow must send one unit through every GT row and any
 other assignment costs strictly more, so that assignment is the only optimum and every exact
 solver returns it (likewise per prediction column when ``G > P``). This test runs for all
-frames of a batch at once (:func:`assign_lanes_in_frames`). A frame that fails it (a tied row
-minimum, two rows wanting the same partner) often still has a unique optimum: for small
-matrices (at most :data:`MAX_ENUMERATED_ASSIGNMENTS` candidate assignments, e.g. 8 x 8) every
-assignment of ``min(G, P)`` pairs is enumerated and, if exactly one reaches the minimum total
-cost, that one is returned (again the only optimum, so OR-Tools would return it too). Only
-frames with several optimal assignments, or too large to enumerate, go to OR-Tools, which is
-imported on first use (35-50 ms, a fifth of a 200-frame evaluation).
+frames of a batch at once (:func:`assign_lanes_in_frames`); every other frame goes to
+OR-Tools, which is imported on first use (35-50 ms). Enumerating the assignments of small tied
+frames to skip the solver was measured and removed: on 1000 frames it made the scoring slower
+(0.82 s instead of 0.62 s once OR-Tools is loaded, ``docs/evaluation.md``, "Speed"), and sets
+that large hold frames with several optima, which need OR-Tools anyway.
 """
-import itertools
-import math
-from functools import lru_cache
 from typing import Optional, Tuple
 
 import numpy as np
@@ -34,57 +29,6 @@ from .fast_path import record_path
 #: answers BAD_COST_RANGE (measured: 2**55 is solved, 2**62 is not), so for those the solver
 #: would report OPTIMAL. Other costs go to the solver, whose status the kits act upon.
 _SAFE_COST = 2**31
-
-#: Largest number of candidate assignments :func:`enumerated_unique_optimum` compares
-#: (8! = 40,320). Measured: 8 x 8 in 1.6 ms (plus 20 ms once per process to build its
-#: permutation table), 6 x 6 in 0.04 ms.
-MAX_ENUMERATED_ASSIGNMENTS = 40320
-
-
-@lru_cache(maxsize=None)
-def _partial_permutations(length: int, count: int) -> np.ndarray:
-    """(N, count) int64: every ordered choice of ``count`` distinct indices of ``range(length)``
-    in lexicographic order, ``N = length! / (length - count)!`` (cached per shape)."""
-    return np.array(list(itertools.permutations(range(length), count)),
-                    dtype=np.int64).reshape(-1, count)
-
-
-def enumerated_unique_optimum(cost: np.ndarray) -> Optional[Tuple[np.ndarray, np.ndarray]]:
-    """The min-cost assignment of ``min(G, P)`` pairs by enumeration, if it is the only one.
-
-    Every way of giving each of the ``min(G, P)`` lines (GT rows when ``G <= P``, else
-    prediction columns) a distinct partner is scored; when exactly one reaches the minimum
-    total cost it is the unique optimum of the kits' min-cost flow, which any exact solver,
-    OR-Tools included, must return.
-
-    Args:
-        cost (np.ndarray): (G, P) integer costs, G, P >= 1.
-
-    Returns:
-        tuple[np.ndarray, np.ndarray] | None: ``gt_index`` and ``pred_index`` (M,) sorted by GT,
-        or None when several assignments tie for the minimum, when there are more than
-        :data:`MAX_ENUMERATED_ASSIGNMENTS` candidates, or when a cost lies outside
-        ``[0, _SAFE_COST)`` (those cases are left to OR-Tools).
-    """
-    cost = np.asarray(cost, dtype=np.int64)
-    num_gt, num_pred = cost.shape
-    by_row = num_gt <= num_pred
-    lines, partners = (num_gt, num_pred) if by_row else (num_pred, num_gt)
-    if math.perm(partners, lines) > MAX_ENUMERATED_ASSIGNMENTS:
-        return None
-    if cost.min() < 0 or cost.max() >= _SAFE_COST:
-        return None
-    matrix = cost if by_row else cost.T
-    choices = _partial_permutations(partners, lines)
-    totals = matrix[np.arange(lines), choices].sum(axis=1)
-    winners = np.flatnonzero(totals == totals.min())
-    if winners.shape[0] != 1:
-        return None
-    chosen = choices[winners[0]]
-    if by_row:
-        return np.arange(num_gt, dtype=np.int64), chosen
-    order = np.argsort(chosen)
-    return chosen[order], np.arange(num_pred, dtype=np.int64)[order]
 
 
 def _solve_min_cost_flow(cost: np.ndarray) -> Tuple[np.ndarray, np.ndarray, bool]:
@@ -206,11 +150,6 @@ def assign_lanes_in_frames(
     for frame in frames[~unique].tolist():
         start, columns = int(pair_start[frame]), int(num_pred[frame])
         matrix = cost[start:start + int(num_gt[frame]) * columns].reshape(-1, columns)
-        optimum = enumerated_unique_optimum(matrix)
-        if optimum is not None:
-            record_path('assignment_enumerated')
-            parts.append(start + optimum[0] * columns + optimum[1])
-            continue
         record_path('assignment_ortools')
         gt_idx, pred_idx, solved = _solve_min_cost_flow(matrix)
         parts.append(start + gt_idx * columns + pred_idx)
