@@ -35,3 +35,17 @@ def load_config(args: argparse.Namespace) -> Config:
     elif cfg.get('work_dir', None) is None:
         cfg.work_dir = osp.join('./work_dirs', osp.splitext(osp.basename(args.config))[0])
     return cfg
+
+
+def resume_checkpoint(resume: str, work_dir: str):
+    """The checkpoint for ``--resume`` (``'auto'``: the newest readable one of the work dir).
+
+    A corrupt or truncated checkpoint is named; ``'auto'`` then falls back to the previous
+    readable one, an explicit path stops with the error (docs/robustness.md). Returns None
+    when ``'auto'`` finds no checkpoint (training starts from scratch).
+    """
+    from projects.HSDF_Lane.hsdf_lane.engine.checkpoint_files import (
+        check_resume_checkpoint, find_resumable_checkpoint)
+    if resume == 'auto':
+        return find_resumable_checkpoint(work_dir)
+    return check_resume_checkpoint(resume)

@@ -7,7 +7,7 @@ Examples:
 """
 import argparse
 
-from lane_tool_common import add_common_args, load_config
+from lane_tool_common import add_common_args, load_config, resume_checkpoint
 from mmengine.registry import RUNNERS
 from mmengine.runner import Runner
 
@@ -21,8 +21,9 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('--sync_bn', choices=['none', 'torch', 'mmcv'], default='none',
                         help='convert BN layers to SyncBN in distributed training')
     parser.add_argument('--resume', nargs='?', type=str, const='auto',
-                        help='resume from this checkpoint, or from the latest one in the '
-                        'work dir when no path is given')
+                        help='resume from this checkpoint, or from the latest readable one in '
+                        'the work dir when no path is given (a corrupt latest checkpoint is '
+                        'named and skipped)')
     add_common_args(parser)
     return parser.parse_args()
 
@@ -43,12 +44,9 @@ def main() -> None:
         cfg.auto_scale_lr.enable = True
     if args.sync_bn != 'none':
         cfg.sync_bn = args.sync_bn
-    if args.resume == 'auto':
-        cfg.resume = True
-        cfg.load_from = None
-    elif args.resume is not None:
-        cfg.resume = True
-        cfg.load_from = args.resume
+    if args.resume is not None:
+        cfg.load_from = resume_checkpoint(args.resume, cfg.work_dir)
+        cfg.resume = cfg.load_from is not None  # no checkpoint yet: train from scratch
     if 'runner_type' in cfg:
         runner = RUNNERS.build(cfg)
     else:

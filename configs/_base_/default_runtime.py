@@ -5,12 +5,21 @@ default_hooks = dict(
     timer=dict(type='IterTimerHook'),
     logger=dict(type='LoggerHook', interval=50),
     param_scheduler=dict(type='ParamSchedulerHook'),
-    checkpoint=dict(type='CheckpointHook', interval=1, max_keep_ckpts=3),
+    # CheckpointHook with atomic saves (temp file + rename); see docs/robustness.md.
+    checkpoint=dict(type='LaneCheckpointHook', interval=1, max_keep_ckpts=3),
     sampler_seed=dict(type='DistSamplerSeedHook'))
 # LaneEpochSeedHook reseeds all RNGs per epoch so --resume continues exactly like an
 # uninterrupted run; SyncBuffersHook averages BatchNorm statistics over the ranks after every
 # epoch, so every rank validates the checkpoint that is saved.
-custom_hooks = [dict(type='LaneEpochSeedHook'), dict(type='SyncBuffersHook')]
+# LaneNumericGuardHook stops at a non-finite loss or gradient before the step (action='skip'
+# skips and counts such steps instead) and never saves a non-finite model; LaneSkippedFramesHook
+# reports per epoch the frames replaced with skip_invalid=True (docs/robustness.md).
+custom_hooks = [
+    dict(type='LaneEpochSeedHook'),
+    dict(type='SyncBuffersHook'),
+    dict(type='LaneNumericGuardHook', action='raise'),
+    dict(type='LaneSkippedFramesHook')
+]
 env_cfg = dict(
     cudnn_benchmark=False,
     mp_cfg=dict(mp_start_method='fork', opencv_num_threads=0),

@@ -6,17 +6,27 @@
   of the raw annotations (parsed with a progress bar, optionally in worker processes).
 * Bad data: every invalid frame raises :class:`LaneDataError` naming the file and field, or with
   ``skip_invalid=True`` is logged, counted in :attr:`skipped_frames` and reported at the end of
-  loading. ``check_files=True`` also checks at start-up that each image exists and that each
-  height map exists with shape (2, H, W) (the npy header is read, not the array).
+  loading. ``check_files=True`` also checks at start-up that each image exists and is not
+  empty and that each height map exists with shape (2, H, W) (the npy header is read, not the
+  array).
+* Faults found while loading a frame (the pipeline raises :class:`LaneDataError`, e.g. a
+  truncated image or a NaN height map): an error, or with ``skip_invalid=True`` the frame is
+  logged, counted (:attr:`num_load_skipped`) and replaced, following mmengine's refetch
+  convention (:meth:`prepare_data` returns None, at most ``max_refetch`` refetches): by a random
+  frame in training, by the next frame in test mode. The replacement's data sample carries
+  the skipped files in its ``skipped_frames`` metainfo, which ``LaneSkippedFramesHook`` reports
+  per training epoch and the metrics report as frames they did not see (docs/robustness.md).
 * The pipeline is built with the plugin's TRANSFORMS registry, so configs work without a
   ``default_scope``.
 """
+import logging
 import os.path as osp
 from typing import Any, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 from mmengine.dataset import BaseDataset
 from mmengine.fileio import load
+from mmengine.logging import print_log
 
 from ..registry import TRANSFORMS
 from ..structures.bev_grid import BEVGrid
@@ -46,8 +56,9 @@ class BaseLaneDataset(BaseDataset):
     """Common base of :class:`OpenLaneDataset` and :class:`ApolloLaneDataset`.
 
     Args:
-        skip_invalid (bool): skip (log and count) invalid frames instead of raising.
-            Defaults to False.
+        skip_invalid (bool): skip (log and count) invalid frames instead of raising, both when
+            the dataset is built and when a frame fails to load (then it is replaced, see the
+            module docstring). Defaults to False.
         check_files (bool): check at start-up that images and height maps exist and that height
             maps have shape (2, H, W) (local file system only). Defaults to True.
         with_height_map (bool): the frames have height maps (``height_map_path`` is set and,
@@ -83,8 +94,12 @@ class BaseLaneDataset(BaseDataset):
         self.drop_invisible_points = drop_invisible_points
         self.num_workers = num_workers
         self.skipped_frames: SkippedFrames = []
+        self.num_load_skipped = 0
+        self._load_failure: Optional[str] = None
         transforms = [TRANSFORMS.build(t) if isinstance(t, dict) else t for t in pipeline or []]
         super().__init__(pipeline=transforms, **kwargs)
+        # Metrics read it from dataset_meta (OpenLaneMetric resolves its lists against it).
+        self._metainfo['data_root'] = self.data_root
 
     @property
     def num_skipped(self) -> int:
@@ -116,7 +131,8 @@ class BaseLaneDataset(BaseDataset):
             list[dict]: the raw infos.
         """
         if not osp.isfile(self.ann_file):
-            raise FileNotFoundError(f'{self.describe()}: ann_file {self.ann_file} does not exist')
+            raise FileNotFoundError(f'{self.describe()}: ann_file {self.ann_file} does not exist '
+                                    f'(resolved to {osp.abspath(self.ann_file)})')
         content = load(self.ann_file)
         if (not isinstance(content, dict) or 'metainfo' not in content
                 or 'data_list' not in content):
@@ -157,6 +173,9 @@ class BaseLaneDataset(BaseDataset):
             data_list.append(data_info)
         self.skipped_frames = skipped
         self._metainfo['merge_curb_categories'] = self.merge_curb_categories
+        self._metainfo['skip_invalid'] = self.skip_invalid
+        self._metainfo['num_invalid_frames'] = len(skipped) + int(
+            self._metainfo.get('num_skipped', 0))
         report_skipped(self.describe(), len(data_list), skipped, self.skip_invalid)
         return data_list
 
@@ -192,11 +211,15 @@ class BaseLaneDataset(BaseDataset):
         """
         if not osp.isfile(data_info['img_path']):
             return f'{data_info["img_path"]}: image file (field "img_path") does not exist'
+        if osp.getsize(data_info['img_path']) == 0:
+            return f'{data_info["img_path"]}: image file (field "img_path") is empty (0 bytes)'
         path = data_info['height_map_path']
         if path is None:
             return None
         if not osp.isfile(path):
             return f'{path}: height map file (field "height_map_path") does not exist'
+        if osp.getsize(path) == 0:
+            return f'{path}: height map file (field "height_map_path") is empty (0 bytes)'
         try:
             shape = read_npy_shape(path)
         except (OSError, ValueError) as err:
@@ -253,3 +276,63 @@ class BaseLaneDataset(BaseDataset):
             info['lane_points_packed'] = self._lane_points[start:stop].copy()
             info['lane_visibility_packed'] = self._lane_visibility[start:stop].copy()
         return unpack_lanes(info)
+
+    # ---------------------------------------------------------- runtime faults
+    def prepare_data(self, idx: int) -> Any:
+        """The pipeline's output for frame ``idx``; None when it fails and is skipped.
+
+        A :class:`LaneDataError` raised by the pipeline propagates unless ``skip_invalid``;
+        then it is logged and counted, and None asks :meth:`__getitem__` for another frame.
+        """
+        try:
+            return super().prepare_data(idx)
+        except LaneDataError as err:
+            if not self.skip_invalid:
+                raise
+            self.num_load_skipped += 1
+            self._load_failure = str(err)
+            print_log(f'{self.describe()}: skipping frame {idx} that failed to load '
+                      f'(skip_invalid=True, {self.num_load_skipped} in this process): {err}',
+                      logger='current', level=logging.WARNING)
+            return None
+
+    def __getitem__(self, idx: int) -> dict:
+        """Frame ``idx`` after the pipeline, replacing frames that fail to load when skipping.
+
+        Training draws a random replacement (mmengine's ``_rand_another``), test mode takes the
+        next frame, so evaluation stays deterministic and the metrics, which drop repeated
+        frames, count the skipped one as not seen. At most ``max_refetch`` replacements.
+
+        Returns:
+            dict: the pipeline output; its data sample's ``skipped_frames`` metainfo lists the
+            ``file_path`` of every frame it replaces.
+        """
+        if not self._fully_initialized:
+            self.full_init()
+        skipped: List[str] = []
+        candidate = idx
+        for _ in range(self.max_refetch + 1):
+            self._load_failure = None
+            data = self.prepare_data(candidate)
+            if data is not None:
+                if skipped:
+                    self._mark_replacement(data, skipped)
+                return data
+            if self._load_failure is None:
+                if self.test_mode:
+                    raise RuntimeError(f'{self.describe()}: the test pipeline returned None for '
+                                       f'frame {candidate}')
+            else:
+                skipped.append(self.get_data_info(candidate)['file_path'])
+            candidate = (candidate + 1) % len(self) if self.test_mode else self._rand_another()
+        raise LaneDataError(f'{self.describe()}: no frame could be loaded after '
+                            f'{self.max_refetch} replacements (max_refetch); last error: '
+                            f'{self._load_failure}')
+
+    @staticmethod
+    def _mark_replacement(data: Any, skipped: List[str]) -> None:
+        """Record the skipped frames in the data sample(s) of a replacement."""
+        samples = data.get('data_samples') if isinstance(data, dict) else None
+        for sample in samples if isinstance(samples, (list, tuple)) else [samples]:
+            if hasattr(sample, 'set_metainfo'):
+                sample.set_metainfo(dict(skipped_frames=list(skipped)))

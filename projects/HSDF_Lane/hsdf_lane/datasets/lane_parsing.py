@@ -64,6 +64,10 @@ class LaneDataError(ValueError):
     """A frame whose annotation or files are invalid; the message names the file and field."""
 
 
+class LaneFileMissingError(LaneDataError, FileNotFoundError):
+    """A file a frame names does not exist (also a ``FileNotFoundError``)."""
+
+
 def check_intrinsic(value: Any, source: str) -> np.ndarray:
     """Validate a camera matrix K.
 

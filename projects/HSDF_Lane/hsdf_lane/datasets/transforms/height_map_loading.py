@@ -5,22 +5,26 @@ from typing import Optional
 
 import numpy as np
 from mmcv.transforms import BaseTransform
-from mmengine.fileio import get
 
 from ...registry import TRANSFORMS
 from ...structures.bev_grid import BEVGrid
+from ..lane_parsing import LaneDataError
+from .loading import read_frame_file
 
 
 @TRANSFORMS.register_module()
 class LoadLaneHeightMap(BaseTransform):
     """Load ``results['height_map_path']``: channel 0 height (m), channel 1 valid mask.
 
-    Files: OpenLane ``heightmap_<split>/<segment>/<ts>.npy`` and Apollo ``map/<folder>/<id>.npy``
-    (DATA_AND_EVALUATION.md 4), (2, H, W) float64 or float32 on the BEV grid (row 0 farthest,
+    Files: OpenLane ``heightmap_<split>/<segment>/<ts>.npy`` and Apollo ``map/<folder>/<id>.npy``,
+    (2, H, W) float64 or float32 on the BEV grid (row 0 farthest,
     column 0 leftmost). The height is cast to float32 and the mask to float32 {0, 1}
-    (``channel 1 > 0.5``); heights of masked-out cells are set to 0. A missing file, a file that
-    is not an ``.npy`` array, a shape other than (2, H, W) of ``bev_grid`` or a non-finite height
-    in a valid cell raise an error naming the file (and the shape).
+    (the file's channel 1 must hold only 0 and 1); heights of masked-out cells are set to 0.
+    Every fault raises :class:`LaneDataError` naming the file (docs/robustness.md): a missing
+    file (:class:`LaneFileMissingError`, also a ``FileNotFoundError``), an unreadable, empty or
+    truncated file, content that is not an ``.npy`` array, a non-numeric dtype, a shape other
+    than (2, H, W) of ``file_bev_grid``, a mask value other than 0 or 1 (NaN included) and a
+    NaN or inf height in a valid cell.
 
     Files on a finer grid than the model's (``file_bev_grid``, e.g. the released 0.5 m maps
     for a 1.0 m model) are block-averaged: each model cell takes the mean height of the valid
@@ -66,26 +70,44 @@ class LoadLaneHeightMap(BaseTransform):
         Returns:
             dict: ``height`` and ``mask``, (1, H, W) float32 each.
         """
-        try:
-            content = get(path, backend_args=self.backend_args)
-        except FileNotFoundError:
-            raise FileNotFoundError(f'{path}: height map file (field "height_map_path") does '
-                                    'not exist') from None
+        content = read_frame_file(path, 'height_map_path', 'height map file', self.backend_args)
         try:
             array = np.load(io.BytesIO(content), allow_pickle=False)
         except (ValueError, OSError, EOFError) as err:
-            raise ValueError(f'{path}: height map file is not a valid .npy array ({err})') from None
+            raise LaneDataError(f'{path}: height map file (field "height_map_path") is not a '
+                                f'valid .npy array ({err})') from None
         expected = (2, *self.file_bev_grid.shape)
         if array.shape != expected:
-            raise ValueError(f'{path}: height map has shape {array.shape}, expected {expected}')
-        mask = (np.nan_to_num(array[1], nan=0.0) > 0.5).astype(np.float32)
+            raise LaneDataError(f'{path}: height map has shape {array.shape}, expected '
+                                f'{expected}')
+        if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
+                or array.dtype == np.bool_):
+            raise LaneDataError(f'{path}: height map has dtype {array.dtype}, expected a '
+                                'numeric array')
+        mask = self._check_mask(array[1], path)
         height = array[0].astype(np.float32)
         if not np.isfinite(height[mask > 0]).all():
-            raise ValueError(f'{path}: height map has NaN or inf heights in valid cells')
+            bad = int((~np.isfinite(height[mask > 0])).sum())
+            raise LaneDataError(f'{path}: height map has NaN or inf heights in valid cells '
+                                f'(channel 0, {bad} cells where the channel-1 mask is 1)')
         height[mask == 0] = 0.0
         if self.block > 1:
             height, mask = self._block_average(height, mask)
         return dict(height=height[None], mask=mask[None])
+
+    @staticmethod
+    def _check_mask(channel: np.ndarray, path: str) -> np.ndarray:
+        """Channel 1 as a float32 {0, 1} mask; :class:`LaneDataError` for any other value."""
+        mask = channel.astype(np.float32)
+        if not np.isfinite(mask).all():
+            bad = int((~np.isfinite(mask)).sum())
+            raise LaneDataError(f'{path}: height map valid mask (channel 1) has {bad} NaN or '
+                                'inf values, expected 0 or 1')
+        outside = (mask != 0) & (mask != 1)
+        if outside.any():
+            raise LaneDataError(f'{path}: height map valid mask (channel 1) has {int(outside.sum())}'
+                                f' values outside {{0, 1}} (e.g. {mask[outside][0]:g})')
+        return mask
 
     def _block_average(self, height: np.ndarray, mask: np.ndarray):
         """(H_f, W_f) file maps -> (H, W) model maps by masked block means."""

@@ -1,4 +1,9 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 from .epoch_seed_hook import LaneEpochSeedHook
+from .lane_checkpoint_hook import LaneCheckpointHook
+from .numeric_guard_hook import LaneNumericGuardHook
+from .skipped_frames_hook import LaneSkippedFramesHook
 
-__all__ = ['LaneEpochSeedHook']
+__all__ = [
+    'LaneCheckpointHook', 'LaneEpochSeedHook', 'LaneNumericGuardHook', 'LaneSkippedFramesHook'
+]

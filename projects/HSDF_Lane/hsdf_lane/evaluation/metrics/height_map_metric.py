@@ -11,7 +11,8 @@ from ...registry import METRICS
 from ...structures.bev_grid import BEVGrid
 from ..functional import (HEIGHT_ACCURACY_THRESHOLDS, height_map_error_sums,
                           summarize_height_map_sums)
-from .sample_fields import as_sample_dict, sample_field, sample_name, to_numpy
+from .sample_fields import (as_sample_dict, count_unseen_frames, sample_field, sample_name,
+                            skipped_frame_names, to_numpy)
 
 
 @METRICS.register_module()
@@ -74,15 +75,18 @@ class HeightMapMetric(BaseMetric):
                                              to_numpy(gt['mask']), self.regions, self.thresholds)
             except ValueError as err:
                 raise ValueError(f'{name}: {err}') from None
-            self.results.append(dict(key=name, sums=sums))
+            self.results.append(dict(key=name, sums=sums, skipped=skipped_frame_names(sample)))
 
     def compute_metrics(self, results: list) -> Dict[str, float]:
         """Pool the sums of unique frames.
 
         Returns:
             dict[str, float]: ``MAE``, ``RMSE``, ``acc_<t>``, ``cells`` and the same under
-            ``close/`` and ``far/``.
+            ``close/`` and ``far/``; ``skipped_frames`` (frames skipped as invalid data)
+            when the dataset skips.
         """
+        unseen = count_unseen_frames('HeightMapMetric', self.dataset_meta,
+                                     (name for item in results for name in item['skipped']))
         unique: Dict[str, Mapping] = OrderedDict()
         for item in results:
             unique.setdefault(item['key'], item['sums'])
@@ -99,4 +103,6 @@ class HeightMapMetric(BaseMetric):
                 prefix + key: value
                 for key, value in summarize_height_map_sums(total, self.thresholds).items()
             })
+        if unseen is not None:
+            metrics['skipped_frames'] = unseen
         return metrics

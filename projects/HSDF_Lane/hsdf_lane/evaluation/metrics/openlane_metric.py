@@ -11,8 +11,8 @@ from mmengine.logging import print_log
 from ...registry import METRICS
 from ..functional import (OFFICIAL_MODE, OpenLaneAccumulator, check_eval_mode, evaluate_frame,
                           frame_key, json_path, load_gt_frame, read_frame_list, write_pred_frame)
-from .sample_fields import (as_sample_dict, gt_lanes, lane_points, lane_vector, sample_field,
-                            sample_name)
+from .sample_fields import (as_sample_dict, count_unseen_frames, gt_lanes, lane_points,
+                            lane_vector, sample_field, sample_name, skipped_frame_names)
 
 
 @METRICS.register_module()
@@ -98,7 +98,8 @@ class OpenLaneMetric(BaseMetric):
             pred, categories = self._predictions(sample, name)
             if self.format_only:
                 self.results.append(
-                    dict(key=frame_key(name), file_path=name, lanes=pred, categories=categories))
+                    dict(key=frame_key(name), file_path=name, lanes=pred, categories=categories,
+                         skipped=skipped_frame_names(sample)))
                 continue
             if self.gt_dir is not None:
                 gt = load_gt_frame(json_path(self.gt_dir, name))
@@ -112,7 +113,8 @@ class OpenLaneMetric(BaseMetric):
                                     categories,
                                     mode=self.mode,
                                     frame_name=name)
-            self.results.append(dict(key=frame_key(name), result=result))
+            self.results.append(
+                dict(key=frame_key(name), result=result, skipped=skipped_frame_names(sample)))
 
     def _unique(self, results: list) -> list:
         unique = OrderedDict()
@@ -131,8 +133,11 @@ class OpenLaneMetric(BaseMetric):
         Returns:
             dict[str, float]: ``F1``, ``recall``, ``precision``, ``category_accuracy``,
             ``x_error_close`` ... and the raw sums for the whole set, the same under
-            ``<scenario>/`` for every scenario list (``{}`` with ``format_only``).
+            ``<scenario>/`` for every scenario list (``{}`` with ``format_only``), and
+            ``skipped_frames``, the frames skipped as invalid data, when the dataset skips.
         """
+        unseen = count_unseen_frames('OpenLaneMetric', self.dataset_meta,
+                                     (name for item in results for name in item['skipped']))
         results = self._unique(results)
         if self.format_only:
             for item in results:
@@ -154,6 +159,8 @@ class OpenLaneMetric(BaseMetric):
                     logger='current',
                     level=30)
             metrics.update(self._summary(f'{name}/', selected))
+        if unseen is not None:
+            metrics['skipped_frames'] = unseen
         return metrics
 
     def _summary(self, prefix: str, results: list) -> Dict[str, float]:

@@ -5,9 +5,11 @@
 keys at the top level, InstanceData / PixelData fields as nested dicts whose values may be
 tensors. These helpers return NumPy arrays and raise ValueError naming the frame and field.
 """
-from typing import Any, List, Mapping, Tuple
+import logging
+from typing import Any, Iterable, List, Mapping, Optional, Tuple
 
 import numpy as np
+from mmengine.logging import print_log
 
 
 def to_numpy(value: Any, dtype=np.float64) -> np.ndarray:
@@ -85,3 +87,36 @@ def gt_lanes(sample: Mapping,
         return lanes, visibility, []
     labels = lane_vector(instances, 'labels', 'gt_lanes_3d', name, len(lanes), np.int64)
     return lanes, visibility, labels.tolist()
+
+
+def skipped_frame_names(sample: Mapping) -> List[str]:
+    """Frames this sample replaced because they failed to load (``skipped_frames`` metainfo)."""
+    return [str(name) for name in sample.get('skipped_frames') or ()]
+
+
+def count_unseen_frames(metric: str, dataset_meta: Optional[Mapping],
+                        replaced: Iterable[str]) -> Optional[int]:
+    """Frames a metric did not see, logged as a warning when there are any.
+
+    They are the frames the dataset dropped when it was built (``num_invalid_frames`` of its
+    metainfo) and the distinct frames replaced at load time (``replaced``), both only possible
+    with ``skip_invalid=True`` (docs/robustness.md).
+
+    Args:
+        metric (str): the metric's name, for the message.
+        dataset_meta (Mapping, optional): the dataset's metainfo.
+        replaced (Iterable[str]): ``skipped_frames`` of every collected sample.
+
+    Returns:
+        int or None: the count; None when the dataset does not skip and none was skipped.
+    """
+    meta = dataset_meta or {}
+    names = sorted(set(replaced))
+    count = int(meta.get('num_invalid_frames', 0)) + len(names)
+    if count:
+        first = f'; replaced at load time: {", ".join(names[:5])}' if names else ''
+        print_log(f'{metric}: {count} frame(s) were not evaluated (invalid data skipped with '
+                  f'skip_invalid=True){first}', logger='current', level=logging.WARNING)
+    if count == 0 and not meta.get('skip_invalid', False):
+        return None
+    return count
