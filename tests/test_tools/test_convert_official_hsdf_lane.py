@@ -103,7 +103,7 @@ def test_converted_checkpoint_loads_strictly(converted, fpn_model, official_fpn)
     assert torch.equal(state['neck.lateral_convs.1.conv.weight'],
                        official_fpn['fpn.inner_blocks.1.weight'])
     for line in ('mapped 1:1 (same shape): 630 (renamed 630, same name 0)',
-                 'reshaped:                0', 'dropped:                 18 geometry buffers',
+                 'reshaped / transposed:   0', 'dropped:                 18 geometry buffers',
                  "model_state['bce.pos_weight'] (loss buffer)",
                  "checkpoint['optimizer_state']", "checkpoint['wandb_run_id']", 'time: load'):
         assert line in log, line

@@ -112,8 +112,10 @@ def parity(request, tmp_path_factory):
     arch = request.param
     fixture = load_fixture(arch)
     state = rebuild_official_state_dict(arch)
+    # exact up to float64 summation order (it depends on the thread count)
     mismatched = [key for key, total in fixture['key_sums'].items()
-                  if state[key].double().sum().item() != total]
+                  if abs(state[key].double().sum().item() - total) > 1e-12 * max(
+                      1.0, state[key].double().abs().sum().item())]
     assert not mismatched, f'recipe rebuild differs at {mismatched[:5]}'
     assert set(fixture['geometry_buffer_keys']) <= set(state)
     tmp = tmp_path_factory.mktemp(f'official_{arch}')
@@ -134,7 +136,7 @@ def test_conversion_report(parity):
     assert result['meta']['arch'] == parity['arch']
     assert stats['geometry_buffers'] == 18 and not stats['geometry_missing']
     assert result['converted_keys'] == result['official_keys'] - 18
-    assert stats['same_name'] + stats['renamed'] + stats['reshaped'] == result['converted_keys']
+    assert stats['same_name'] + stats['renamed'] == result['converted_keys']
     assert "model_state['bce.pos_weight'] (loss buffer)" in result['dropped']
     assert "checkpoint['optimizer_state']" in result['dropped']
 

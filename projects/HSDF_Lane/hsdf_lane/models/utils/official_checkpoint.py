@@ -18,7 +18,6 @@ config instead of leaving parameters silently uninitialised.
 import re
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
-import torch
 from torch import Tensor, nn
 
 #: Version of the key map; written into the converted checkpoint's ``meta``.
@@ -95,8 +94,6 @@ _BACKBONE_RULES = {
             (r'^fpn\.inner_blocks\.(\d+)\.', r'neck.lateral_convs.\1.conv.'),
             (r'^fpn\.layer_blocks\.(\d+)\.', r'neck.fpn_convs.\1.conv.')],
 }
-#: Keys whose layout differs from ours: official key regex -> target shape function.
-_RESHAPE_RULES: List[Tuple[str, str]] = []
 #: Keys that tell the architecture apart.
 _ARCH_SIGNATURES = {'base': 'bb.0.weight', 'fpn': 'fpn.inner_blocks.0.weight'}
 
@@ -203,7 +200,8 @@ def convert_official_state_dict(
     Returns:
         tuple: ``state_dict`` (our keys, in the target's order), ``geometry`` (the official
         geometry buffers, to compare and drop) and ``stats`` (counts of keys kept under the
-        same name, renamed, reshaped, and the geometry buffers found).
+        same name and renamed, and the geometry buffers found). Every official tensor has our
+        layout (the shapes are checked key by key), so none is transposed or reshaped.
 
     Raises:
         OfficialCheckpointError: listing the first offending keys when an official key has no
@@ -211,7 +209,7 @@ def convert_official_state_dict(
         the checkpoint does not provide. Nothing is returned in that case.
     """
     converted, geometry = {}, {}
-    problems, counts = [], dict(same_name=0, renamed=0, reshaped=0)
+    problems, counts = [], dict(same_name=0, renamed=0)
     for key, value in official.items():
         if key in GEOMETRY_BUFFERS:
             geometry[key] = value
@@ -228,17 +226,9 @@ def convert_official_state_dict(
             continue
         expected = tuple(target[name].shape)
         if tuple(value.shape) != expected:
-            if any(re.match(pattern, key) for pattern, _ in _RESHAPE_RULES) and (
-                    value.numel() == target[name].numel()):
-                value = value.reshape(expected)
-                counts['reshaped'] += 1
-            else:
-                problems.append(f'{key} {tuple(value.shape)} -> {name} {expected} (shape)')
-                continue
-        elif name == key:
-            counts['same_name'] += 1
-        else:
-            counts['renamed'] += 1
+            problems.append(f'{key} {tuple(value.shape)} -> {name} {expected} (shape)')
+            continue
+        counts['same_name' if name == key else 'renamed'] += 1
         converted[name] = value.to(target[name].dtype).clone()
     if problems:
         raise OfficialCheckpointError(
@@ -314,8 +304,3 @@ def official_switch_differences(model_cfg: Mapping, switches: Mapping,
         elif value != official:
             differences.append(f'{path}.{key}={value!r} (official {official!r})')
     return differences
-
-
-def tensor_summary(tensors: Mapping[str, Tensor]) -> int:
-    """Total number of elements of a state dict (for the converter's report)."""
-    return int(sum(t.numel() for t in tensors.values() if isinstance(t, torch.Tensor)))
