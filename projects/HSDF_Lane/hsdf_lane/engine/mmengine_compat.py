@@ -1,41 +1,55 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Work-arounds for two measured breakages of mmengine 0.10.7 with torch >= 2.6.
+"""Work-arounds for two measured breakages of mmengine 0.10.x with torch >= 2.6.
 
-Importing the plugin applies both (idempotently) through :func:`apply_mmengine_compat`.
+Importing the plugin calls :func:`apply_mmengine_compat`, which applies each fix **only when
+the installed versions need it** (see :func:`needed_fixes`), logs once which fixes it applied,
+and applies none when the environment variable ``HSDF_LANE_MMENGINE_COMPAT=0`` is set.
 
-1. **Checkpoint loading.** torch >= 2.6 defaults ``torch.load(weights_only=True)``; mmengine's
-   local-file loader then fails on its own checkpoints, whose message hub holds
-   ``HistoryBuffer`` objects and NumPy arrays. We replace mmengine's loader for local paths
-   (``CheckpointLoader`` scheme ``''``; it serves ``load_from``, ``resume`` and
-   ``load_checkpoint``) with one that **keeps ``weights_only=True``** and allow-lists exactly
-   the classes mmengine writes into a checkpoint (``HistoryBuffer``, NumPy array
-   reconstruction and dtypes, and ``getattr``, see :func:`checkpoint_safe_globals`). A plain state dict therefore loads as before, and a full
+1. **Checkpoint loading** (``checkpoint_weights_only``; torch >= 2.6 with mmengine < 0.11).
+   torch >= 2.6 defaults ``torch.load(weights_only=True)``; mmengine's local-file loader then
+   fails on its own checkpoints, whose message hub holds ``HistoryBuffer`` objects and NumPy
+   arrays. We replace mmengine's loader for local paths (``CheckpointLoader`` scheme ``''``;
+   it serves ``load_from``, ``resume`` and ``load_checkpoint``) with one that **keeps
+   ``weights_only=True``** and allow-lists exactly the classes mmengine writes into a
+   checkpoint (``HistoryBuffer``, NumPy array reconstruction and dtypes, and ``getattr``, see
+   :func:`checkpoint_safe_globals`). A plain state dict therefore loads as before, and a full
    training state resumes without ever unpickling arbitrary code. A checkpoint that needs
    any other class is refused with an error naming it; set the environment variable
    ``HSDF_LANE_TRUST_CHECKPOINTS=1`` to load such a file with ``weights_only=False``, which
    runs the file's pickled code: only do it for files you trust.
-2. **CPU distributed training.** With ``torchrun`` + ``backend='gloo'`` on a machine without
-   CUDA, mmengine calls ``torch.cuda.set_device`` and passes ``device_ids`` to
-   ``DistributedDataParallel``. We initialise the process group without touching CUDA when
-   CUDA is unavailable, and register :class:`LaneDistributedDataParallel`, which drops
-   ``device_ids`` for CPU modules; it is also installed as the Runner's default DDP wrapper.
+2. **CPU distributed training** (``cpu_dist_init`` and ``cpu_ddp_wrapper``; mmengine < 0.11).
+   With ``torchrun`` + ``backend='gloo'`` on a machine without CUDA, mmengine calls
+   ``torch.cuda.set_device`` and passes ``device_ids`` to ``DistributedDataParallel``. We
+   initialise the process group without touching CUDA when CUDA is unavailable (with CUDA
+   mmengine's own function runs), and make :class:`LaneDistributedDataParallel` (registered
+   in ``MODEL_WRAPPERS`` in any case), which drops ``device_ids`` for CPU modules, the
+   Runner's default DDP wrapper.
+
+mmengine 0.11 does not exist yet: when it does, check whether it still needs the fixes and
+move the bound in :func:`needed_fixes`.
 """
 import os
 import os.path as osp
-from typing import Any, List, Optional
+from typing import Any, Callable, Dict, List, Optional
 
 import numpy as np
 import torch
 import torch.distributed as torch_dist
+import mmengine
 from mmengine.dist import utils as dist_utils
+from mmengine.logging import print_log
 from mmengine.logging.history_buffer import HistoryBuffer
 from mmengine.model import MMDistributedDataParallel
 from mmengine.runner import checkpoint as mm_checkpoint
 from mmengine.runner import runner as mm_runner
+from mmengine.utils import digit_version
 
 from ..registry import MODEL_WRAPPERS
 
 TRUST_ENV = 'HSDF_LANE_TRUST_CHECKPOINTS'
+COMPAT_ENV = 'HSDF_LANE_MMENGINE_COMPAT'
+#: First mmengine version not known to need the fixes (none released yet).
+MMENGINE_FIXED = '0.11.0'
 _ORIGINAL_INIT_DIST_PYTORCH = dist_utils._init_dist_pytorch
 
 
@@ -111,9 +125,69 @@ class LaneDistributedDataParallel(MMDistributedDataParallel):
         super().__init__(module=module, **kwargs)
 
 
-def apply_mmengine_compat() -> None:
-    """Install both work-arounds (safe to call more than once)."""
+def needed_fixes(torch_version: str = torch.__version__,
+                 mmengine_version: str = mmengine.__version__) -> List[str]:
+    """Names of the fixes the given versions need (in the order they are applied).
+
+    Args:
+        torch_version (str): e.g. ``'2.13.0+cpu'``. Defaults to the installed torch.
+        mmengine_version (str): e.g. ``'0.10.7'``. Defaults to the installed mmengine.
+
+    Returns:
+        list[str]: a subset of ``['checkpoint_weights_only', 'cpu_dist_init',
+        'cpu_ddp_wrapper']``.
+    """
+    old_mmengine = digit_version(mmengine_version) < digit_version(MMENGINE_FIXED)
+    fixes = []
+    if old_mmengine and digit_version(torch_version) >= digit_version('2.6.0'):
+        fixes.append('checkpoint_weights_only')
+    if old_mmengine:
+        fixes += ['cpu_dist_init', 'cpu_ddp_wrapper']
+    return fixes
+
+
+def _install_checkpoint_loader() -> None:
     mm_checkpoint.CheckpointLoader.register_scheme(prefixes='', loader=load_local_checkpoint,
                                                    force=True)
+
+
+def _install_dist_init() -> None:
     dist_utils._init_dist_pytorch = _init_dist_pytorch
+
+
+def _install_ddp_wrapper() -> None:
     mm_runner.MMDistributedDataParallel = LaneDistributedDataParallel
+
+
+_INSTALLERS: Dict[str, Callable[[], None]] = dict(
+    checkpoint_weights_only=_install_checkpoint_loader,
+    cpu_dist_init=_install_dist_init,
+    cpu_ddp_wrapper=_install_ddp_wrapper)
+_applied: Optional[List[str]] = None
+
+
+def apply_mmengine_compat() -> List[str]:
+    """Apply the fixes the installed versions need, once per process, and log which.
+
+    Nothing is applied when ``HSDF_LANE_MMENGINE_COMPAT=0``. Later calls return the first
+    call's result without logging again.
+
+    Returns:
+        list[str]: the names of the applied fixes (see :func:`needed_fixes`).
+    """
+    global _applied
+    if _applied is not None:
+        return _applied
+    if os.environ.get(COMPAT_ENV) == '0':
+        _applied = []
+        print_log(f'HSDF-Lane: mmengine compatibility fixes turned off ({COMPAT_ENV}=0)',
+                  logger='current')
+        return _applied
+    _applied = needed_fixes()
+    for name in _applied:
+        _INSTALLERS[name]()
+    if _applied:
+        print_log(f'HSDF-Lane: applied mmengine compatibility fixes for mmengine '
+                  f'{mmengine.__version__} / torch {torch.__version__}: {", ".join(_applied)} '
+                  f'({COMPAT_ENV}=0 turns them off)', logger='current')
+    return _applied
