@@ -10,6 +10,7 @@ from torch import Tensor
 
 from ...registry import MODELS, TASK_UTILS
 from ...structures.lane_data_sample import LaneSampleList as SampleList
+from ..utils.official_checkpoint import check_official_weights_fit
 
 
 @MODELS.register_module()
@@ -88,6 +89,12 @@ class HSDFLane(BaseModel):
         cfg = copy.deepcopy(cfg)
         cfg.setdefault('bev_grid', self.bev_grid)
         return cfg
+
+    def _load_from_state_dict(self, state_dict: dict, prefix: str, *args, **kwargs) -> None:
+        """Refuse official-layout weights this model cannot hold (paper-default LSPE p_geo or
+        learnable temperature), naming the ``*_official`` config; then load as usual."""
+        check_official_weights_fit(self, state_dict, prefix)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     # ------------------------------------------------------------------ network
     def extract_feat(self, inputs: Tensor) -> Tuple[Tensor, ...]:
