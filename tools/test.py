@@ -17,22 +17,40 @@ def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description='Test (and evaluate) a 3D lane detector')
     parser.add_argument('config', help='test config file path')
     parser.add_argument('checkpoint', help='checkpoint file')
-    parser.add_argument('--show-dir', help='save visualisations of the predictions here '
-                        '(needs a visualisation hook in the config: default_hooks.visualization)')
+    parser.add_argument('--show-dir', help='write the figure of every --show-interval-th frame '
+                        '(LaneVisualizationHook) to <work_dir>/<timestamp>/SHOW_DIR')
+    parser.add_argument('--show-interval', type=int, default=1,
+                        help='draw every N-th test frame with --show-dir / --show')
+    parser.add_argument('--show', action='store_true', help='show the figures in a window')
+    parser.add_argument('--wait-time', type=float, default=2, help='seconds a window stays open')
     add_common_args(parser)
     return parser.parse_args()
+
+
+def trigger_visualization_hook(cfg, args: argparse.Namespace) -> None:
+    """Turn on ``default_hooks.visualization`` (a ``LaneVisualizationHook`` if the config has
+    none) and the ``Lane3DLocalVisualizer``, as mmdet3d's ``tools/test.py`` does."""
+    hooks = cfg.setdefault('default_hooks', {})
+    if 'visualization' not in hooks:
+        hooks['visualization'] = dict(type='LaneVisualizationHook')
+    hook = hooks['visualization']
+    hook.update(draw=True, interval=args.show_interval, max_frames=None)
+    if args.show_dir:
+        hook['test_out_dir'] = args.show_dir
+    if args.show:
+        hook.update(show=True, wait_time=args.wait_time)
+    visualizer = cfg.get('visualizer') or dict(name='visualizer')
+    if visualizer.get('type') in (None, 'Visualizer'):
+        visualizer['type'] = 'Lane3DLocalVisualizer'
+    cfg.visualizer = visualizer
 
 
 def main() -> None:
     args = parse_args()
     cfg = load_config(args)
     cfg.load_from = args.checkpoint
-    if args.show_dir:
-        hooks = cfg.default_hooks
-        if 'visualization' not in hooks:
-            raise RuntimeError('--show-dir needs default_hooks.visualization in the config')
-        hooks.visualization.draw = True
-        hooks.visualization.test_out_dir = args.show_dir
+    if args.show_dir or args.show:
+        trigger_visualization_hook(cfg, args)
     runner = Runner.from_cfg(cfg)
     runner.test()
 

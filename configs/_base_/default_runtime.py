@@ -7,7 +7,9 @@ default_hooks = dict(
     param_scheduler=dict(type='ParamSchedulerHook'),
     # CheckpointHook with atomic saves (temp file + rename); see docs/robustness.md.
     checkpoint=dict(type='LaneCheckpointHook', interval=1, max_keep_ckpts=3),
-    sampler_seed=dict(type='DistSamplerSeedHook'))
+    sampler_seed=dict(type='DistSamplerSeedHook'),
+    # draws nothing unless draw=True (tools/test.py --show-dir turns it on)
+    visualization=dict(type='LaneVisualizationHook'))
 # LaneEpochSeedHook reseeds all RNGs per epoch so --resume continues exactly like an
 # uninterrupted run; SyncBuffersHook averages BatchNorm statistics over the ranks after every
 # epoch, so every rank validates the checkpoint that is saved.
@@ -27,7 +29,7 @@ env_cfg = dict(
 # The plugin makes LaneDistributedDataParallel (CPU/gloo-safe, identical on GPUs) the Runner's
 # default DDP wrapper, so no model_wrapper_cfg is needed.
 vis_backends = [dict(type='LocalVisBackend'), dict(type='TensorboardVisBackend')]
-visualizer = dict(type='Visualizer', vis_backends=vis_backends, name='visualizer')
+visualizer = dict(type='Lane3DLocalVisualizer', vis_backends=vis_backends, name='visualizer')
 log_processor = dict(type='LogProcessor', window_size=50, by_epoch=True)
 log_level = 'INFO'
 load_from = None

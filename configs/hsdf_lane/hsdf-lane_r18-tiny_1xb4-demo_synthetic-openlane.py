@@ -25,4 +25,8 @@ param_scheduler = [
 ]
 train_cfg = dict(max_epochs=max_epochs, val_interval=1)
 env_cfg = dict(dist_cfg=dict(backend='gloo'))
-default_hooks = dict(logger=dict(interval=20), checkpoint=dict(interval=max_epochs))
+# Figures of 4 validation frames (every 25th) after the last epoch, in
+# <work_dir>/<timestamp>/vis_data/vis_image/ and TensorBoard (docs/inference_and_visualization.md).
+default_hooks = dict(logger=dict(interval=20), checkpoint=dict(interval=max_epochs),
+                     visualization=dict(draw=True, interval=25, max_frames=4,
+                                        last_epoch_only=True))

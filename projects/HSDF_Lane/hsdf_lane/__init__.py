@@ -9,9 +9,9 @@ evaluation core, camera frames and file readers live in the sibling package
 :mod:`projects.HSDF_Lane.hsdf_lane_core`, which imports none of them (the evaluation CLIs use
 it directly); ``evaluation.functional`` and ``structures.camera_frames`` re-export it.
 """
-from . import datasets, engine, evaluation, models, structures
+from . import apis, datasets, engine, evaluation, models, structures, visualization
 from .engine import apply_mmengine_compat
 
 apply_mmengine_compat()
 
-__all__ = ['datasets', 'engine', 'evaluation', 'models', 'structures']
+__all__ = ['apis', 'datasets', 'engine', 'evaluation', 'models', 'structures', 'visualization']

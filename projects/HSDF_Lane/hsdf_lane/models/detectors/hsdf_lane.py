@@ -45,6 +45,10 @@ class HSDFLane(BaseModel):
             Defaults to 0.
         data_preprocessor (dict, optional): :class:`LaneDataPreprocessor` config.
         init_cfg (dict, optional): mmengine init config.
+        train_cfg (dict, optional): accepted as mmdet3d detectors accept it (mmdet3d's
+            ``init_model`` sets ``model.train_cfg=None``); kept as ``self.train_cfg``, unused.
+        test_cfg (dict, optional): likewise; kept as ``self.test_cfg``, unused (the
+            post-processing is configured by ``post_processor``).
     """
 
     def __init__(self,
@@ -61,7 +65,9 @@ class HSDFLane(BaseModel):
                  aux_head_2d: Optional[dict] = None,
                  hsdf_feature_level: int = 0,
                  data_preprocessor: Optional[dict] = None,
-                 init_cfg: Optional[dict] = None) -> None:
+                 init_cfg: Optional[dict] = None,
+                 train_cfg: Optional[dict] = None,
+                 test_cfg: Optional[dict] = None) -> None:
         if data_preprocessor is None:
             data_preprocessor = dict(type='LaneDataPreprocessor')
         super().__init__(data_preprocessor=data_preprocessor, init_cfg=init_cfg)
@@ -72,6 +78,7 @@ class HSDFLane(BaseModel):
         self.bev_grid = dict(bev_grid)
         self.input_size = tuple(int(v) for v in input_size)
         self.hsdf_feature_level = hsdf_feature_level
+        self.train_cfg, self.test_cfg = train_cfg, test_cfg
         self.backbone = MODELS.build(backbone)
         self.neck = MODELS.build(neck) if neck is not None else None
         view_transform = copy.deepcopy(view_transform)

@@ -1,0 +1,112 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Run HSDF-Lane on one image with its camera, draw the figure, write the OpenLane prediction.
+
+Example::
+
+    python demo/lane3d_demo.py IMAGE CAMERA_JSON CONFIG [CHECKPOINT] --out-dir DIR [--device cpu]
+
+``CAMERA_JSON`` is an OpenLane annotation JSON (its ``intrinsic`` and ``extrinsic`` are used;
+its ``file_path`` names the frame and its lanes are drawn as GT) or a small
+``{"intrinsic": [[...]], "extrinsic": [[...]]}`` file. ``intrinsic`` is K of IMAGE as given.
+With ``--camera-convention ground2cam`` the ``extrinsic`` is the ground -> OpenCV camera
+transform instead of OpenLane's Waymo camera -> vehicle. Writes ``DIR/<image stem>.png`` (the
+4-panel figure of ``Lane3DLocalVisualizer``) and the official OpenLane prediction JSON
+``DIR/predictions/<file_path>.json`` (the writer of ``OpenLaneMetric(format_only=True)``),
+which ``tools/eval_openlane.py --pred-dir DIR/predictions`` scores. See
+``docs/inference_and_visualization.md``.
+"""
+import argparse
+import json
+import os
+import os.path as osp
+import sys
+
+REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
+if REPO_ROOT not in sys.path:  # `python demo/x.py` puts demo/, not the root, on sys.path
+    sys.path.insert(0, REPO_ROOT)
+
+import mmcv  # noqa: E402
+import numpy as np  # noqa: E402
+from mmengine.structures import InstanceData  # noqa: E402
+
+from projects.HSDF_Lane.hsdf_lane.apis import inference_lane3d, init_lane_model  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (  # noqa: E402
+    load_gt_frame, write_pred_frame)
+from projects.HSDF_Lane.hsdf_lane.visualization import Lane3DLocalVisualizer  # noqa: E402
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('image', help='camera image (any size)')
+    parser.add_argument('camera_json', help='OpenLane annotation JSON or {"intrinsic", '
+                        '"extrinsic"} file')
+    parser.add_argument('config', help='model config')
+    parser.add_argument('checkpoint', nargs='?', help='checkpoint (random weights without it)')
+    parser.add_argument('--out-dir', required=True, help='output directory')
+    parser.add_argument('--device', default='cpu', help="'cpu' or 'cuda[:N]'")
+    parser.add_argument('--camera-convention', choices=('openlane', 'ground2cam'),
+                        default='openlane', help='meaning of "extrinsic" in CAMERA_JSON')
+    parser.add_argument('--score-thr', type=float, default=0.0,
+                        help='draw and write only lanes scored at least this')
+    parser.add_argument('--color-by', choices=('category', 'instance', 'single'),
+                        default='instance', help='colours of the predicted lanes')
+    parser.add_argument('--show', action='store_true', help='also open a window')
+    return parser.parse_args(argv)
+
+
+def read_camera(path: str) -> dict:
+    """``intrinsic``, ``extrinsic`` and (if present) ``file_path`` / lanes of CAMERA_JSON."""
+    if not osp.isfile(path):
+        raise FileNotFoundError(f'{path}: camera JSON does not exist')
+    try:
+        with open(path, encoding='utf-8') as handle:
+            content = json.load(handle)
+    except json.JSONDecodeError as err:
+        raise ValueError(f'{path}: not valid JSON ({err})') from None
+    if not isinstance(content, dict):
+        raise ValueError(f'{path}: the top level must be a JSON object')
+    for field in ('intrinsic', 'extrinsic'):
+        if field not in content:
+            raise ValueError(f'{path}: missing field "{field}"')
+    return content
+
+
+def gt_lanes(path: str, camera: dict):
+    """GT lanes in the ground frame when CAMERA_JSON is an OpenLane annotation, else None."""
+    if 'lane_lines' not in camera or 'file_path' not in camera:
+        return None
+    frame = load_gt_frame(path)
+    return InstanceData(points=[np.asarray(p, np.float32) for p in frame.lanes],
+                        labels=np.asarray(frame.categories, np.int64))
+
+
+def main(argv=None) -> dict:
+    args = parse_args(argv)
+    camera = read_camera(args.camera_json)
+    model = init_lane_model(args.config, args.checkpoint, device=args.device)
+    sample = inference_lane3d(model, args.image, camera['intrinsic'], camera['extrinsic'],
+                              camera_convention=args.camera_convention,
+                              file_path=camera.get('file_path'))
+    gt = gt_lanes(args.camera_json, camera)
+    if gt is not None:
+        sample.gt_lanes_3d = gt
+    lanes = sample.pred_lanes_3d
+    keep = np.asarray(lanes.scores).reshape(-1) >= args.score_thr if 'scores' in lanes else \
+        np.ones(len(lanes.points), bool)
+    points = [np.asarray(p, np.float64) for p, k in zip(lanes.points, keep) if k]
+    labels = [int(c) for c, k in zip(np.asarray(lanes.labels).reshape(-1), keep) if k]
+    os.makedirs(args.out_dir, exist_ok=True)
+    json_file = write_pred_frame(osp.join(args.out_dir, 'predictions'),
+                                 sample.metainfo['file_path'], points, labels)
+    visualizer = Lane3DLocalVisualizer(name='lane3d_demo', bev_grid=model.bev_grid,
+                                       color_by=args.color_by)
+    figure = osp.join(args.out_dir, osp.splitext(osp.basename(args.image))[0] + '.png')
+    image = mmcv.imread(args.image, channel_order='rgb')
+    visualizer.add_datasample('lane3d_demo', image, sample, show=args.show, out_file=figure,
+                              pred_score_thr=args.score_thr)
+    print(f'{len(points)} lanes; figure: {figure}; prediction JSON: {json_file}')
+    return dict(figure=figure, prediction=json_file, sample=sample)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,74 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""demo/lane3d_demo.py on a synthetic frame: figure, and a prediction JSON the CLI accepts."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from lane_api_fixtures import synthetic_frame, write_tiny_config
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO_ROOT / 'demo'))
+import lane3d_demo  # noqa: E402
+
+
+@pytest.fixture(scope='module')
+def setup(tmp_path_factory):
+    frame = synthetic_frame(tmp_path_factory.mktemp('synthetic'))
+    frame['config'] = write_tiny_config(tmp_path_factory.mktemp('config'))
+    return frame
+
+
+def test_demo_with_openlane_json_is_scored_by_the_cli(setup, tmp_path):
+    out_dir = tmp_path / 'demo'
+    result = lane3d_demo.main([setup['image'], setup['json'], setup['config'], '--out-dir',
+                               str(out_dir)])
+    figure = cv2.imread(result['figure'])
+    assert figure.shape == (720, 1280, 3)
+    expected_json = out_dir / 'predictions' / (os.path.splitext(setup['file_path'])[0] + '.json')
+    assert Path(result['prediction']) == expected_json
+    with open(expected_json) as handle:
+        content = json.load(handle)
+    assert content['file_path'] == setup['file_path']
+    assert len(content['lane_lines']) == len(result['sample'].pred_lanes_3d.points)
+    # the GT of the annotation JSON is attached (and drawn)
+    assert len(result['sample'].gt_lanes_3d.points) > 0
+    scores = tmp_path / 'scores.json'
+    proc = subprocess.run([
+        sys.executable, 'tools/eval_openlane.py', '--gt-dir', setup['gt_dir'], '--pred-dir',
+        str(out_dir / 'predictions'), '--no-progress', '--out', str(scores)
+    ], cwd=REPO_ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    with open(scores) as handle:
+        metrics = json.load(handle)
+    assert metrics['frames'] == 1
+    assert metrics['pred_count'] == len(content['lane_lines'])
+
+
+def test_demo_with_a_small_camera_file(setup, tmp_path):
+    with open(setup['json']) as handle:
+        annotation = json.load(handle)
+    camera = tmp_path / 'camera.json'
+    camera.write_text(json.dumps(dict(intrinsic=annotation['intrinsic'],
+                                      extrinsic=annotation['extrinsic'])))
+    result = lane3d_demo.main([setup['image'], str(camera), setup['config'], '--out-dir',
+                               str(tmp_path / 'out'), '--color-by', 'category'])
+    name = os.path.basename(setup['image'])
+    assert Path(result['prediction']) == tmp_path / 'out' / 'predictions' / (
+        os.path.splitext(name)[0] + '.json')
+    assert 'gt_lanes_3d' not in result['sample']
+    assert np.asarray(cv2.imread(result['figure'])).any()
+
+
+def test_demo_bad_camera_file(setup, tmp_path):
+    bad = tmp_path / 'bad.json'
+    bad.write_text(json.dumps(dict(intrinsic=[[1, 0, 0], [0, 1, 0], [0, 0, 1]])))
+    with pytest.raises(ValueError, match='extrinsic'):
+        lane3d_demo.main([setup['image'], str(bad), setup['config'], '--out-dir', str(tmp_path)])
+    with pytest.raises(FileNotFoundError, match='nope.json'):
+        lane3d_demo.main([setup['image'], str(tmp_path / 'nope.json'), setup['config'],
+                          '--out-dir', str(tmp_path)])
