@@ -23,7 +23,8 @@ sys.path.insert(0, str(REPO_ROOT / 'tests' / 'test_datasets'))
 from lane_fixture_writer import apollo_record, write_apollo_frame, write_jsonl  # noqa: E402
 
 CONFIGS = sorted(glob.glob(str(REPO_ROOT / 'configs' / '**' / '*.py'), recursive=True))
-EXPERIMENTS = sorted(glob.glob(str(REPO_ROOT / 'configs' / 'hsdf_lane' / '*.py')))
+EXPERIMENTS = sorted(glob.glob(str(REPO_ROOT / 'configs' / 'hsdf_lane' / '**' / '*.py'),
+                             recursive=True))
 APOLLO_FRAMES = ['images/00/0000001.jpg', 'images/06/0000002.jpg']
 
 
@@ -65,7 +66,10 @@ def test_experiment_builds(path, data_roots):
     if 'model' not in cfg:  # the geometry-core configs
         assert MODELS.build(cfg.view_transform) is not None
         return
+    if cfg.model.backbone.get('init_cfg'):  # ImageNet weights: never downloaded in tests
+        cfg.model.backbone.init_cfg = None
     model = MODELS.build(cfg.model)
+    model.init_weights()
     assert type(model).__name__ == 'HSDFLane'
     openlane_root, apollo_root = data_roots
     is_apollo = cfg.train_dataloader.dataset.type == 'ApolloLaneDataset'

@@ -7,6 +7,11 @@ official_switches = dict(
         renderer=dict(learnable_tau=False),
         loss_eikonal=dict(reduction='pair_mean')),
     heatmap_head=dict(grad_scale=0.2),
+    lane_head=dict(
+        loss_seg=dict(pos_weight=10.0),
+        loss_embedding=dict(squared=False),
+        loss_offset=dict(normalize='all_pixels')),
+    aux_head_2d=dict(loss_seg=dict(pos_weight=10.0), loss_embedding=dict(squared=False)),
     lspe=dict(geo_encoding='learned', detach_heatmap=True),
     transformer=dict(projection_convention='official', query_content='embedding'),
     post_processor=dict(row_coordinate='top_edge'))

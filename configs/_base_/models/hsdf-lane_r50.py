@@ -4,8 +4,15 @@
 # Paper-faithful switches (see the README): LSPE p_geo from the height map, heatmap not detached,
 # no x0.2 gradient scale, the HSDF feature in the BEV queries (Fig. 2), cell-centre rows in
 # post-processing. The *_official experiment configs
-# flip them to reproduce the released checkpoints. Loss details the paper omits follow the
-# official code (BCE pos_weight 10 + IoU, hinge push-pull, offset normalised by all pixels).
+# flip them to reproduce the released checkpoints.
+# Losses follow the supplement (eqs. S1-S13): BCE without pos_weight + IoU (S1-S3), offset BCE
+# averaged over the lane cells (S4), squared push/pull hinges (S5-S6; the paper gives no margins,
+# the official hinge distances 1 and 10 are kept), weights 5/60/1, 2D 3/0.5, geometry
+# 10 * (render + field + 0.1 eikonal), heatmap 5 * Gaussian focal. The official code's pos_weight
+# 10, all-pixel offset averaging and unsquared hinges are in hsdf-lane_official-switches.py.
+# The backbone starts from ImageNet (torchvision://resnet50, downloaded by mmengine on first use);
+# offline: --cfg-options model.backbone.init_cfg.checkpoint=/path/to/resnet50.pth (a local
+# torchvision state dict) or model.backbone.init_cfg=None (from scratch).
 # The grid, the input size and the 2D head's output size come from the experiment config
 # (configs/_base_/bev_geometry.py).
 _base_ = ['./hsdf-view-transform.py']
@@ -26,10 +33,7 @@ model = dict(
         norm_cfg=dict(type='BN', requires_grad=True),
         norm_eval=False,
         style='pytorch',
-        # ImageNet weights: nothing is downloaded by default (no network on the build machines).
-        # Pass e.g. --cfg-options model.backbone.init_cfg.type=Pretrained
-        # model.backbone.init_cfg.checkpoint=torchvision://resnet50 (or a local .pth file).
-        init_cfg=None),
+        init_cfg=dict(type='Pretrained', checkpoint='torchvision://resnet50')),
     hsdf_feature_level=0,
     view_transform={{_base_.view_transform}},
     heatmap_head=dict(
@@ -39,7 +43,8 @@ model = dict(
         grad_scale=1.0,
         loss_heatmap=dict(type='mmdet.GaussianFocalLoss', alpha=2.0, gamma=4.0,
                           loss_weight=5.0)),
-    lspe=dict(type='LSPE', embed_dims=embed_dims, geo_encoding='height', detach_heatmap=False),
+    lspe=dict(type='LSPE', embed_dims=embed_dims, geo_encoding='height', detach_heatmap=False,
+              semantic_encoding='vector'),
     transformer=dict(
         type='HeightGuidedTransformer',
         embed_dims=embed_dims,
@@ -60,16 +65,16 @@ model = dict(
         in_channels=embed_dims,
         upsample_first=True,
         embedding_channels=2,
-        loss_seg=dict(type='LaneSegLoss', pos_weight=10.0, loss_weight=5.0),
+        loss_seg=dict(type='LaneSegLoss', pos_weight=1.0, loss_weight=5.0),
         loss_embedding=dict(type='LanePushPullLoss', pull_margin=1.0, push_margin=10.0,
-                            loss_weight=1.0),
-        loss_offset=dict(type='LaneOffsetLoss', normalize='all_pixels', loss_weight=60.0)),
+                            squared=True, loss_weight=1.0),
+        loss_offset=dict(type='LaneOffsetLoss', normalize='lane_pixels', loss_weight=60.0)),
     aux_head_2d=dict(
         type='ImageLaneAuxHead',
         in_channels=embed_dims,
-        loss_seg=dict(type='LaneSegLoss', pos_weight=10.0, loss_weight=3.0),
+        loss_seg=dict(type='LaneSegLoss', pos_weight=1.0, loss_weight=3.0),
         loss_embedding=dict(type='LanePushPullLoss', pull_margin=1.0, push_margin=10.0,
-                            loss_weight=0.5)),
+                            squared=True, loss_weight=0.5)),
     post_processor=dict(
         type='LanePostProcessor',
         seg_threshold=-1.5,

@@ -17,13 +17,17 @@ CONFIG_DIR = REPO_ROOT / 'configs'
 
 
 def get_model_cfg(model_base: str = 'hsdf-lane_r50.py', official: bool = False,
-                  geometry: str = 'bev_geometry.py') -> Config:
+                  geometry: str = 'bev_geometry.py', pretrained: bool = False) -> Config:
     """The ``model`` config of a model base with the geometry pushed in.
+
+    Tests and benchmarks build models offline: the backbone's ImageNet initialisation
+    (``torchvision://resnet50`` in the model bases) is removed unless ``pretrained``.
 
     Args:
         model_base (str): file under ``configs/_base_/models/``.
         official (bool): also apply ``official_switches`` of ``hsdf-lane_official-switches.py``.
         geometry (str): file under ``configs/_base_/`` with ``bev_grid`` and ``input_size``.
+        pretrained (bool): keep the backbone's ``init_cfg``. Defaults to False.
 
     Returns:
         Config: the model config (a ``ConfigDict`` with ``type='HSDFLane'``).
@@ -36,6 +40,8 @@ def get_model_cfg(model_base: str = 'hsdf-lane_r50.py', official: bool = False,
     geo = Config.fromfile(str(CONFIG_DIR / '_base_' / geometry))
     cfg.model.bev_grid = geo.bev_grid
     cfg.model.input_size = geo.input_size
+    if not pretrained:
+        cfg.model.backbone.init_cfg = None
     return cfg.model
 
 

@@ -137,3 +137,57 @@ def test_full_paper_size_forward_one_image():
     height = results[0].pred_height_map.height
     assert height.shape == (1, 200, 48) and torch.isfinite(height).all()
     assert math.isfinite(float(results[0].pred_lanes_3d.scores.sum()))
+
+
+def _tiny_loss_and_outputs(cfg):
+    torch.manual_seed(0)
+    model = MODELS.build(cfg)
+    model.init_weights()
+    images, samples = create_lane_inputs(cfg.bev_grid, cfg.input_size, batch_size=2,
+                                         image_target_size=cfg.aux_head_2d.output_size)
+    model.train()
+    losses = model(images, samples, mode='loss')
+    sum(losses.values()).backward()
+    model.eval()
+    with torch.no_grad():
+        outputs = model(images, samples, mode='tensor')
+        predicted = model(images, [s.clone() for s in samples], mode='predict')
+    missing = [name for name, p in model.named_parameters() if p.grad is None]
+    return model, losses, outputs, predicted, missing
+
+
+def test_no_lspe_removes_the_heatmap_head_and_its_loss():
+    cfg = tiny_model_cfg()
+    cfg.heatmap_head = None
+    cfg.lspe.semantic_encoding = 'none'
+    model, losses, outputs, predicted, missing = _tiny_loss_and_outputs(cfg)
+    assert model.heatmap_head is None and 'loss_heatmap' not in losses
+    assert 'heatmap' not in outputs and {'loss_bev_seg', 'loss_hsdf_render'} <= set(losses)
+    assert missing == [] and len(predicted) == 2
+    cfg.lspe.semantic_encoding = 'vector'
+    with pytest.raises(ValueError, match="semantic_encoding='none'"):
+        MODELS.build(cfg)
+
+
+@pytest.mark.parametrize('encoding', ['mlp', 'concat'])
+def test_lspe_variants_train_end_to_end(encoding):
+    cfg = tiny_model_cfg()
+    cfg.lspe.semantic_encoding = encoding
+    model, losses, _, _, missing = _tiny_loss_and_outputs(cfg)
+    assert 'loss_heatmap' in losses and missing == []
+
+
+def test_direct_height_regression_replaces_the_hsdf():
+    cfg = tiny_model_cfg()
+    view = cfg.view_transform
+    cfg.view_transform = dict(type='DirectHeightViewTransform', in_channels=view.in_channels,
+                              sampler=view.sampler, loss_render=view.loss_render,
+                              compress_channels=8, hidden_channels=32)
+    model, losses, outputs, predicted, missing = _tiny_loss_and_outputs(cfg)
+    assert type(model.view_transform).__name__ == 'DirectHeightViewTransform'
+    assert 'loss_height_regression' in losses
+    assert not any(name.startswith('loss_hsdf') for name in losses)
+    assert missing == []
+    rows, cols = model.view_transform.grid.shape
+    assert outputs['height'].shape == (2, 1, rows, cols)
+    assert predicted[0].pred_height_map.height.shape == (1, rows, cols)

@@ -32,8 +32,11 @@ class HSDFLane(BaseModel):
         bev_grid (dict): the BEV grid (see :class:`BEVGrid`).
         input_size (Sequence[int]): (H, W) of the network input.
         backbone (dict): image backbone config (e.g. ``mmdet.ResNet``).
-        view_transform (dict): :class:`HSDFViewTransform` config.
-        heatmap_head (dict): :class:`LaneHeatmapHead` config.
+        view_transform (dict): :class:`HSDFViewTransform` config (or another view transform
+            with the same outputs, e.g. :class:`DirectHeightViewTransform`).
+        heatmap_head (dict, optional): :class:`LaneHeatmapHead` config; None removes the
+            heatmap and its loss (only with an LSPE that does not read it,
+            ``semantic_encoding='none'``).
         lspe (dict): :class:`LSPE` config.
         transformer (dict): :class:`HeightGuidedTransformer` config.
         lane_head (dict): :class:`BEVLaneHead` config.
@@ -56,7 +59,7 @@ class HSDFLane(BaseModel):
                  input_size: Sequence[int],
                  backbone: dict,
                  view_transform: dict,
-                 heatmap_head: dict,
+                 heatmap_head: Optional[dict],
                  lspe: dict,
                  transformer: dict,
                  lane_head: dict,
@@ -85,8 +88,11 @@ class HSDFLane(BaseModel):
         view_transform['sampler'].setdefault('bev_grid', self.bev_grid)
         view_transform['sampler'].setdefault('input_size', self.input_size)
         self.view_transform = MODELS.build(view_transform)
-        self.heatmap_head = MODELS.build(heatmap_head)
+        self.heatmap_head = MODELS.build(heatmap_head) if heatmap_head is not None else None
         self.lspe = MODELS.build(self._with_grid(lspe))
+        if self.heatmap_head is None and getattr(self.lspe, 'uses_heatmap', True):
+            raise ValueError('HSDFLane: heatmap_head=None needs an LSPE that does not read the '
+                             "heatmap (lspe.semantic_encoding='none')")
         self.transformer = MODELS.build(self._with_grid(transformer))
         self.lane_head = MODELS.build(lane_head)
         self.aux_head_2d = MODELS.build(aux_head_2d) if aux_head_2d is not None else None
@@ -130,7 +136,8 @@ class HSDFLane(BaseModel):
 
         Returns:
             dict[str, Tensor]: ``seg``, ``embedding``, ``offset`` (B, k, H, W), ``height``
-            (B, 1, H, W), ``heatmap`` (B, 1, H, W), the view-transform outputs under
+            (B, 1, H, W), ``heatmap`` (B, 1, H, W) (with a heatmap head), the view-transform
+            outputs under
             ``view_transform``, and ``seg_2d``/``embedding_2d`` when ``with_aux``.
         """
         if inputs.dim() != 4 or tuple(inputs.shape[-2:]) != self.input_size:
@@ -140,13 +147,16 @@ class HSDFLane(BaseModel):
         feats = self.extract_feat(inputs)
         hsdf_feat = feats[self.hsdf_feature_level]
         geometry = self.view_transform(hsdf_feat, intrinsic, ground2cam)
-        heatmap = self.heatmap_head(geometry['features'])
+        heatmap = (self.heatmap_head(geometry['features'])
+                   if self.heatmap_head is not None else None)
         bev_pos = self.lspe(heatmap, geometry['height'])
         bev_feat = self.transformer(list(feats), geometry['height'], bev_pos, intrinsic,
                                     ground2cam, self.input_size,
                                     hsdf_feat=geometry['features'])
         outputs = dict(self.lane_head(bev_feat))
-        outputs.update(height=geometry['height'], heatmap=heatmap, view_transform=geometry)
+        outputs.update(height=geometry['height'], view_transform=geometry)
+        if heatmap is not None:
+            outputs['heatmap'] = heatmap
         if with_aux and self.aux_head_2d is not None:
             aux = self.aux_head_2d(hsdf_feat)
             outputs.update(seg_2d=aux['seg'], embedding_2d=aux['embedding'])
@@ -201,7 +211,8 @@ class HSDFLane(BaseModel):
         losses = dict(self.lane_head.loss(outputs, bev))
         losses.update(self.view_transform.loss(outputs['view_transform'], height['height'],
                                                height['mask']))
-        losses.update(self.heatmap_head.loss(outputs['heatmap'], bev['heatmap']))
+        if self.heatmap_head is not None:
+            losses.update(self.heatmap_head.loss(outputs['heatmap'], bev['heatmap']))
         if self.aux_head_2d is not None:
             image = self._stack_pixel_data(data_samples, 'gt_image_targets', ('seg', 'instance'))
             losses.update(self.aux_head_2d.loss(

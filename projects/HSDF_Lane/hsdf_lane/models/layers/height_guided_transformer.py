@@ -19,8 +19,8 @@ QUERY_CONTENTS = ('embedding', 'embedding+hsdf')
 class HeightGuidedTransformer(BaseModule):
     """Stack of :class:`HeightGuidedTransformerLayer` over learned BEV queries.
 
-    The queries are an ``nn.Embedding(H * W, C)`` (one per BEV cell, row-major) and are the only
-    query content. Each cell centre ``(x, y)`` of the BEV grid is lifted to
+    The queries are an ``nn.Embedding(H * W, C)`` (one per BEV cell, row-major), plus the rendered
+    HSDF feature with ``query_content='embedding+hsdf'`` (the default). Each cell centre ``(x, y)`` of the BEV grid is lifted to
     ``(x, y, height[i, j])`` with the predicted height map and projected into the level-0 image
     feature map with :func:`project_to_feature`; the same normalised point is used for every
     level. The height map is **not** detached: the cross-attention loss back-propagates through
@@ -44,7 +44,7 @@ class HeightGuidedTransformer(BaseModule):
         query_content (str): ``'embedding'`` (official code: the learned embedding is the only
             query content) or ``'embedding+hsdf'`` (paper Fig. 2: the rendered HSDF feature,
             enhanced by LSPE, feeds the queries; it is added to the learned embedding, so the
-            parameters are the same). Defaults to ``'embedding'``.
+            parameters are the same). Defaults to ``'embedding+hsdf'`` (the paper).
         init_cfg (dict, optional): mmengine init config. Defaults to None.
     """
 
@@ -54,7 +54,7 @@ class HeightGuidedTransformer(BaseModule):
                  num_layers: int,
                  layer_cfg: Mapping,
                  projection_convention: str = 'paper',
-                 query_content: str = 'embedding',
+                 query_content: str = 'embedding+hsdf',
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
         if query_content not in QUERY_CONTENTS:

@@ -2,7 +2,9 @@
 """Lane-aware Semantic Positional Encoding (LSPE, paper Sec. 3.4 and the supplement).
 
 ``p_bev = p_geo + p_sem`` with ``p_sem(x, y) = M(x, y) * v``: the predicted lane heatmap ``M``
-modulates a single learned vector ``v`` in R^C, initialised N(0, 0.02^2).
+modulates a single learned vector ``v`` in R^C, initialised N(0, 0.02^2). The alternatives of the
+supplement's LSPE design table (rows A-C) are selectable with ``semantic_encoding``; see
+``docs/paper_experiments.md``.
 """
 import math
 from typing import Mapping, Optional, Union
@@ -16,6 +18,7 @@ from ...structures.bev_grid import BEVGrid
 from ..utils.fourier_encoding import fourier_encode
 
 GEO_ENCODINGS = ('learned', 'height')
+SEMANTIC_ENCODINGS = ('vector', 'none', 'mlp', 'concat')
 
 
 @MODELS.register_module()
@@ -42,15 +45,30 @@ class LSPE(BaseModule):
       [-1, 1] over the grid window and the height is divided by ``height_scale``. The height
       map is not detached here, so the encoding also back-propagates into it.
 
-    The semantic term ``p_sem = M * v`` uses the heatmap detached (``detach_heatmap=True``,
-    official) or not (``False``, the paper does not say the heatmap is detached; then the LSPE
-    gradient reaches the heatmap head).
+    The semantic term (``semantic_encoding``, the supplement's LSPE design table):
+
+    * ``'vector'`` (paper, row D): ``p_bev = p_geo + M * v``, one learned vector ``v``.
+    * ``'none'`` (row A, no LSPE): ``p_bev = p_geo``; the heatmap is not read (the detector
+      then needs no heatmap head, so its loss L_hm disappears too).
+    * ``'mlp'`` (row B, "a full learnable MLP"): ``p_bev = p_geo + MLP(M)`` with a per-cell MLP
+      ``Linear(1 -> C), ReLU, Linear(C -> C)``.
+    * ``'concat'`` (row C, "concatenating the heatmap"): ``p_bev = Linear([p_geo, M])``, the
+      heatmap appended as one extra channel to the C channels of ``p_geo`` and a
+      ``Linear(C + 1 -> C)`` mapping the concatenation back to C channels (the supplement gives
+      no further detail; a projection is needed to keep C channels).
+
+    The heatmap is used detached (``detach_heatmap=True``, official) or not (``False``, the
+    default: the paper does not say it is detached, so the LSPE gradient reaches the heatmap
+    head).
 
     Args:
         bev_grid (dict | BEVGrid): the shared BEV grid (H rows x W columns).
         embed_dims (int): channels C of the encoding.
-        geo_encoding (str): ``'learned'`` or ``'height'``. Defaults to ``'learned'``.
-        detach_heatmap (bool): detach the heatmap in ``p_sem``. Defaults to True.
+        geo_encoding (str): ``'learned'`` (official) or ``'height'`` (paper). Defaults to
+            ``'height'``.
+        detach_heatmap (bool): detach the heatmap in ``p_sem`` (official). Defaults to False.
+        semantic_encoding (str): ``'vector'`` (paper), ``'none'``, ``'mlp'`` or ``'concat'``.
+            Defaults to ``'vector'``.
         num_frequencies (int): Fourier frequencies per coordinate for ``'height'``.
             Defaults to 6.
         height_scale (float): metres mapped to 1 for ``'height'``. Defaults to 10.0.
@@ -60,8 +78,9 @@ class LSPE(BaseModule):
     def __init__(self,
                  bev_grid: Union[Mapping, BEVGrid],
                  embed_dims: int,
-                 geo_encoding: str = 'learned',
-                 detach_heatmap: bool = True,
+                 geo_encoding: str = 'height',
+                 detach_heatmap: bool = False,
+                 semantic_encoding: str = 'vector',
                  num_frequencies: int = 6,
                  height_scale: float = 10.0,
                  init_cfg: Optional[dict] = None) -> None:
@@ -69,15 +88,18 @@ class LSPE(BaseModule):
         if geo_encoding not in GEO_ENCODINGS:
             raise ValueError(f'LSPE: geo_encoding must be one of {GEO_ENCODINGS}, '
                              f'got {geo_encoding!r}')
+        if semantic_encoding not in SEMANTIC_ENCODINGS:
+            raise ValueError(f'LSPE: semantic_encoding must be one of {SEMANTIC_ENCODINGS}, '
+                             f'got {semantic_encoding!r}')
         if embed_dims <= 0:
             raise ValueError(f'LSPE: embed_dims must be positive, got {embed_dims}')
         self.grid = BEVGrid.from_cfg(bev_grid)
         self.embed_dims = embed_dims
         self.geo_encoding = geo_encoding
         self.detach_heatmap = detach_heatmap
+        self.semantic_encoding = semantic_encoding
         num_rows, num_cols = self.grid.shape
-        self.semantic_vector = nn.Parameter(torch.empty(1, 1, embed_dims))
-        nn.init.normal_(self.semantic_vector, mean=0.0, std=0.02)
+        self._build_semantic(embed_dims)
         if geo_encoding == 'learned':
             if embed_dims % 2:
                 raise ValueError(f'LSPE: geo_encoding="learned" needs an even embed_dims, '
@@ -102,11 +124,28 @@ class LSPE(BaseModule):
             self.num_frequencies = int(num_frequencies)
             self.geo_projection = nn.Linear(3 + 6 * num_frequencies, embed_dims)
 
-    def forward(self, heatmap: Tensor, height: Optional[Tensor] = None) -> Tensor:
+    def _build_semantic(self, embed_dims: int) -> None:
+        """Parameters of the semantic term for ``self.semantic_encoding``."""
+        if self.semantic_encoding == 'vector':
+            self.semantic_vector = nn.Parameter(torch.empty(1, 1, embed_dims))
+            nn.init.normal_(self.semantic_vector, mean=0.0, std=0.02)
+        elif self.semantic_encoding == 'mlp':
+            self.semantic_mlp = nn.Sequential(
+                nn.Linear(1, embed_dims), nn.ReLU(inplace=True), nn.Linear(embed_dims, embed_dims))
+        elif self.semantic_encoding == 'concat':
+            self.concat_projection = nn.Linear(embed_dims + 1, embed_dims)
+
+    @property
+    def uses_heatmap(self) -> bool:
+        """Whether :meth:`forward` reads the heatmap (False for ``semantic_encoding='none'``)."""
+        return self.semantic_encoding != 'none'
+
+    def forward(self, heatmap: Optional[Tensor], height: Optional[Tensor] = None) -> Tensor:
         """Build ``p_bev`` for every BEV cell.
 
         Args:
-            heatmap (Tensor): (B, 1, H, W) predicted lane probabilities ``M``.
+            heatmap (Tensor, optional): (B, 1, H, W) predicted lane probabilities ``M``;
+                ignored (may be None) for ``semantic_encoding='none'``.
             height (Tensor, optional): (B, 1, H, W) predicted height map in metres. Required for
                 ``geo_encoding='height'``, ignored for ``'learned'``.
 
@@ -114,10 +153,10 @@ class LSPE(BaseModule):
             Tensor: (B, H * W, C) positional encoding, cells in row-major order.
         """
         grid_shape = self.grid.shape
-        self._check_map('heatmap', heatmap, grid_shape)
-        batch_size = heatmap.shape[0]
-        semantic_weight = heatmap.detach() if self.detach_heatmap else heatmap
-        p_sem = semantic_weight.flatten(1).unsqueeze(-1) * self.semantic_vector
+        batch_size = None
+        if self.uses_heatmap:
+            self._check_map('heatmap', heatmap, grid_shape)
+            batch_size = heatmap.shape[0]
         if self.geo_encoding == 'learned':
             p_geo = self._learned_encoding().unsqueeze(0)
         else:
@@ -125,7 +164,17 @@ class LSPE(BaseModule):
                 raise ValueError('LSPE.forward: geo_encoding="height" needs the height map')
             self._check_map('height', height, grid_shape, batch_size)
             p_geo = self._height_encoding(height)
-        return p_geo + p_sem
+        if not self.uses_heatmap:
+            if p_geo.shape[0] == 1 and height is not None:
+                p_geo = p_geo.expand(height.shape[0], -1, -1)
+            return p_geo
+        weight = (heatmap.detach() if self.detach_heatmap else heatmap).flatten(1).unsqueeze(-1)
+        if self.semantic_encoding == 'vector':
+            return p_geo + weight * self.semantic_vector
+        if self.semantic_encoding == 'mlp':
+            return p_geo + self.semantic_mlp(weight.to(p_geo.dtype))
+        p_geo = p_geo.expand(batch_size, -1, -1)
+        return self.concat_projection(torch.cat((p_geo, weight.to(p_geo.dtype)), dim=-1))
 
     def _learned_encoding(self) -> Tensor:
         """(H * W, C) learned column/row encoding, channels [column, row]."""

@@ -19,15 +19,16 @@ class LaneOffsetLoss(nn.Module):
     * ``'all_pixels'`` (official): ``N = B * H * W``, i.e.
       ``F.binary_cross_entropy_with_logits(pred, t, weight=m)`` with mean reduction. The lane
       cells are a small fraction of the map, which is why the official weight is as large as 60.
-    * ``'lane_pixels'`` (the paper's eq.): ``N = sum(m)`` (at least 1, so a map without lanes
-      gives 0).
+    * ``'lane_pixels'`` (the paper's eq. S4, the default): ``N = sum(m)`` (at least 1, so a map
+      without lanes gives 0).
 
     Args:
-        normalize (str): ``'all_pixels'`` or ``'lane_pixels'``. Defaults to ``'all_pixels'``.
+        normalize (str): ``'lane_pixels'`` (paper) or ``'all_pixels'`` (official). Defaults to
+            ``'lane_pixels'``.
         loss_weight (float): factor on the loss (lambda_off = 60). Defaults to 1.0.
     """
 
-    def __init__(self, normalize: str = 'all_pixels', loss_weight: float = 1.0) -> None:
+    def __init__(self, normalize: str = 'lane_pixels', loss_weight: float = 1.0) -> None:
         super().__init__()
         if normalize not in _NORMALIZE_MODES:
             raise ValueError(f'LaneOffsetLoss: normalize must be one of {_NORMALIZE_MODES}, '

@@ -13,8 +13,8 @@ class LanePushPullLoss(nn.Module):
     """Pull pixel embeddings to their lane centre, push the centres of different lanes apart.
 
     For every image, every instance id ``c > 0`` present in the image (``ignore_index`` excluded)
-    gets a centre ``mu_c`` = mean embedding of its pixels. With ``h(d) = d`` (official) or
-    ``h(d) = d ** 2`` (``squared=True``, the paper's eq.):
+    gets a centre ``mu_c`` = mean embedding of its pixels. With ``h(d) = d ** 2``
+    (``squared=True``, the paper's eq., default) or ``h(d) = d`` (official):
 
     * pull item of instance ``c``: ``mean_{i in c} h(max(||e_i - mu_c|| - pull_margin, 0))``;
     * push item of an ordered pair ``(a, b)``, ``a != b``, of instances **of the same image**:
@@ -26,11 +26,13 @@ class LanePushPullLoss(nn.Module):
 
     Official vs paper: the official ``NDPushPullLoss(margin_var=1, margin_dist=5)`` is **not
     squared** and hinges the centre distance at ``2 * margin_dist = 10``, so the official loss is
-    ``squared=False, pull_margin=1, push_margin=10`` (the defaults). The paper writes
+    ``squared=False, pull_margin=1, push_margin=10``. The paper (eqs. S5-S6) writes
     ``max(0, ||e - mu|| - delta_v)^2`` and ``max(0, delta_d - ||mu_a - mu_b||)^2``, i.e.
-    ``squared=True, pull_margin=delta_v, push_margin=delta_d`` (the paper gives no delta values;
-    with the official margins that is ``push_margin=5``). Both share the per-instance / per-pair
-    averaging above (the paper averages per image; identical for batch size 1).
+    ``squared=True, pull_margin=delta_v, push_margin=delta_d`` (the defaults). The paper gives no
+    delta values; the defaults keep the official hinge distances 1 and 10 (the post-processing
+    clusters with margin 6.5, which needs centres more than 6.5 apart). Both share the
+    per-instance / per-pair averaging above (the paper averages per image; identical for batch
+    size 1).
 
     The computation is vectorised over the whole batch (``torch.unique`` + ``index_add_``), with
     no Python loop over pixels, instances or images.
@@ -39,7 +41,8 @@ class LanePushPullLoss(nn.Module):
         pull_margin (float): ``delta_v``, the hinge of the pull term. Defaults to 1.0.
         push_margin (float): the centre distance below which centres are pushed. Defaults to
             10.0 (official ``2 * delta_d``).
-        squared (bool): square the hinges (the paper's eq.). Defaults to False (official).
+        squared (bool): square the hinges (the paper's eqs. S5-S6). Defaults to True; the
+            official code uses False.
         pull_weight (float): factor on the pull term. Defaults to 1.0.
         push_weight (float): factor on the push term. Defaults to 1.0.
         ignore_index (int, optional): instance id excluded from the loss. Defaults to None.
@@ -50,7 +53,7 @@ class LanePushPullLoss(nn.Module):
     def __init__(self,
                  pull_margin: float = 1.0,
                  push_margin: float = 10.0,
-                 squared: bool = False,
+                 squared: bool = True,
                  pull_weight: float = 1.0,
                  push_weight: float = 1.0,
                  ignore_index: Optional[int] = None,

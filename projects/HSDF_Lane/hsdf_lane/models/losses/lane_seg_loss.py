@@ -17,24 +17,24 @@ class LaneSegLoss(nn.Module):
     * IoU: ``1 - sum(p * t) / sum(p + t - p * t)`` with ``p = sigmoid(pred)``, the sums taken over
       the whole batch (not per image), as in the official code.
 
-    The official code uses ``pos_weight=10``; the paper's eq. (S, L_BCE) is plain BCE, i.e.
-    ``pos_weight=1``. Half-precision logits are computed in fp32 (the IoU sums would overflow
-    fp16 on large 2D maps).
+    The paper's eq. S1 (L_BCE) is plain BCE, i.e. ``pos_weight=1`` (the default); the official
+    code uses ``pos_weight=10``. Half-precision logits are computed in fp32 (the IoU sums would
+    overflow fp16 on large 2D maps).
 
     mmdet's ``CrossEntropyLoss(use_sigmoid=True)`` is not used: it has no IoU term, its sigmoid
     path exposes the positive weight only through ``class_weight`` (a per-class weight by name,
     passed on as ``pos_weight``) and it adds ignore-index masking that lane maps do not need.
 
     Args:
-        pos_weight (float): weight of the positive (lane) term of the BCE. Defaults to 10.0
-            (official); use 1.0 for the paper's eq.
+        pos_weight (float): weight of the positive (lane) term of the BCE. Defaults to 1.0
+            (the paper's eq. S1); the official code uses 10.0.
         iou_weight (float): factor on the IoU term relative to the BCE. Defaults to 1.0.
         loss_weight (float): factor on the whole loss (lambda_seg = 5 for the BEV map, 3 for the
             2D map). Defaults to 1.0.
     """
 
     def __init__(self,
-                 pos_weight: float = 10.0,
+                 pos_weight: float = 1.0,
                  iou_weight: float = 1.0,
                  loss_weight: float = 1.0) -> None:
         super().__init__()
