@@ -14,9 +14,6 @@ Writes ``openlane_<version>_infos_{training,validation}.pkl`` or
 """
 import argparse
 
-from projects.HSDF_Lane.hsdf_lane.datasets.converters import (create_apollo_infos,
-                                                              create_openlane_infos)
-
 
 def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description='Create HSDF-Lane info files')
@@ -44,6 +41,8 @@ def parse_args() -> argparse.Namespace:
 
 def main() -> None:
     args = parse_args()
+    from projects.HSDF_Lane.hsdf_lane.datasets.converters import (create_apollo_infos,
+                                                                  create_openlane_infos)
     common = dict(workers=args.workers,
                   skip_invalid=args.skip_invalid,
                   drop_invisible_points=args.drop_invisible_points)

@@ -56,7 +56,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def build_scene_config(args: argparse.Namespace):
-    """The scene config from the defaults, ``--scene-config``, ``--frames-per-segment``, ``--set``."""
+    """Scene config: the defaults, then ``--scene-config``, ``--frames-per-segment``, ``--set``."""
     from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.scene_config import (
         SyntheticSceneConfig, apply_overrides, config_from_overrides)
     config = SyntheticSceneConfig()

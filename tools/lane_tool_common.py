@@ -1,6 +1,11 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Argument and config handling shared by tools/train.py and tools/test.py."""
+"""Argument and config handling shared by tools/train.py and tools/test.py.
+
+Nothing heavy is imported at module level, so ``--help`` answers before torch, mmengine and
+mmdet3d load; :func:`load_config` imports mmengine.
+"""
 import argparse
+import logging
 import os
 import os.path as osp
 import sys
@@ -9,32 +14,151 @@ REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if REPO_ROOT not in sys.path:  # `python tools/x.py` puts tools/, not the root, on sys.path
     sys.path.insert(0, REPO_ROOT)
 
-from mmengine.config import Config, DictAction  # noqa: E402
+LOADERS = ('train_dataloader', 'val_dataloader', 'test_dataloader')
+EVALUATORS = ('val_evaluator', 'test_evaluator')
 
 
 def add_common_args(parser: argparse.ArgumentParser) -> None:
-    """``--work-dir``, ``--cfg-options``, ``--launcher`` and ``--local_rank``."""
+    """``--work-dir``, ``--data-root``, ``--cfg-options``, ``--launcher`` and ``--local_rank``."""
     parser.add_argument('--work-dir', help='the dir to save logs, models and results')
-    parser.add_argument('--cfg-options', nargs='+', action=DictAction,
-                        help='override settings in the config, key=value')
+    parser.add_argument('--data-root',
+                        help='data root of every dataloader and evaluator of the config (one '
+                        'place instead of train/val/test loaders and the metric)')
+    parser.add_argument('--cfg-options', nargs='+', metavar='KEY=VALUE',
+                        help='override settings in the config, key=value (list items by '
+                        'index: test_evaluator.0.format_only=True)')
     parser.add_argument('--launcher', choices=['none', 'pytorch', 'slurm', 'mpi'],
                         default='none', help='job launcher')
     parser.add_argument('--local_rank', '--local-rank', type=int, default=0)
 
 
-def load_config(args: argparse.Namespace) -> Config:
-    """The config with launcher, overrides and work dir (``./work_dirs/<config stem>``)."""
+def parse_cfg_options(options):
+    """``key=value`` strings -> dict, with mmengine's ``DictAction`` rules (None: no options)."""
+    if not options:
+        return None
+    from mmengine.config import DictAction
+    namespace = argparse.Namespace()
+    DictAction(option_strings=['--cfg-options'], dest='cfg_options')(None, namespace, options)
+    return namespace.cfg_options
+
+
+def load_config(args: argparse.Namespace):
+    """The config with launcher, overrides, data root and work dir (``./work_dirs/<stem>``).
+
+    After ``--cfg-options``, a changed ``train_cfg.max_epochs`` is carried into the epoch-based
+    schedulers (:func:`sync_schedule_with_epochs`) and loaders with ``num_workers=0`` get
+    ``persistent_workers=False`` (:func:`fix_in_process_loaders`).
+    """
+    from mmengine.config import Config
     if 'LOCAL_RANK' not in os.environ:
         os.environ['LOCAL_RANK'] = str(args.local_rank)
     cfg = Config.fromfile(args.config)
     cfg.launcher = args.launcher
-    if args.cfg_options is not None:
-        cfg.merge_from_dict(args.cfg_options)
+    options = parse_cfg_options(args.cfg_options)
+    file_epochs = cfg.get('train_cfg', {}).get('max_epochs')
+    if options:
+        cfg.merge_from_dict(options)
+    sync_schedule_with_epochs(cfg, file_epochs, options or {})
+    if getattr(args, 'data_root', None):
+        set_data_root(cfg, args.data_root)
+    fix_in_process_loaders(cfg)
     if args.work_dir is not None:
         cfg.work_dir = args.work_dir
     elif cfg.get('work_dir', None) is None:
         cfg.work_dir = osp.join('./work_dirs', osp.splitext(osp.basename(args.config))[0])
     return cfg
+
+
+def _datasets(dataset_cfg):
+    """The dataset config and those it wraps (``dataset``, ``datasets`` of mmengine wrappers)."""
+    if not isinstance(dataset_cfg, dict):
+        return
+    yield dataset_cfg
+    yield from _datasets(dataset_cfg.get('dataset'))
+    for inner in dataset_cfg.get('datasets', None) or []:
+        yield from _datasets(inner)
+
+
+def _evaluator_metrics(evaluator):
+    if isinstance(evaluator, dict):
+        return [evaluator] if 'type' in evaluator else list(evaluator.get('metrics', []))
+    return list(evaluator or [])
+
+
+def set_data_root(cfg, data_root: str) -> None:
+    """Point every dataset of the loaders (the innermost of wrappers) and every metric with a
+    ``data_root`` at ``data_root``."""
+    for loader in LOADERS:
+        for dataset in _datasets(cfg.get(loader, {}).get('dataset')):
+            if 'dataset' not in dataset and 'datasets' not in dataset:
+                dataset['data_root'] = data_root
+    for name in EVALUATORS:
+        for metric in _evaluator_metrics(cfg.get(name)):
+            if 'data_root' in metric:
+                metric['data_root'] = data_root
+    cfg.data_root = data_root
+
+
+def sync_schedule_with_epochs(cfg, file_epochs, options: dict) -> None:
+    """Carry a ``train_cfg.max_epochs`` override into the epoch-based schedulers.
+
+    A scheduler whose ``end`` (and, for cosine annealing, ``T_max``) equalled the config file's
+    ``max_epochs`` follows the new value, unless ``--cfg-options`` also set ``param_scheduler``:
+    then a mismatch is only warned about.
+    """
+    from mmengine.logging import print_log
+    epochs = cfg.get('train_cfg', {}).get('max_epochs')
+    if file_epochs is None or epochs is None or epochs == file_epochs:
+        return
+    schedulers = cfg.get('param_scheduler') or []
+    schedulers = [schedulers] if isinstance(schedulers, dict) else schedulers
+    explicit = any(key.startswith('param_scheduler') for key in options)
+    for index, scheduler in enumerate(schedulers):
+        if not scheduler.get('by_epoch', True):
+            continue
+        for key in ('end', 'T_max'):
+            if scheduler.get(key) != file_epochs:
+                continue
+            if explicit:
+                print_log(f'param_scheduler.{index}.{key} is {file_epochs} but train_cfg.'
+                          f'max_epochs is {epochs}', logger='current', level=logging.WARNING)
+                continue
+            scheduler[key] = epochs
+            print_log(f'param_scheduler.{index} ({scheduler.get("type")}): {key} '
+                      f'{file_epochs} -> {epochs} to follow train_cfg.max_epochs',
+                      logger='current')
+
+
+def fix_in_process_loaders(cfg) -> None:
+    """``persistent_workers=False`` where ``num_workers=0`` (PyTorch refuses the pair)."""
+    for loader in LOADERS:
+        loader_cfg = cfg.get(loader)
+        if isinstance(loader_cfg, dict) and loader_cfg.get('num_workers', 1) == 0 \
+                and loader_cfg.get('persistent_workers', False):
+            loader_cfg['persistent_workers'] = False
+
+
+#: Metrics that can write predictions instead of scoring (``format_only``, ``outfile_prefix``).
+FORMAT_ONLY_METRICS = ('OpenLaneMetric', )
+
+
+def set_format_only(cfg, out_dir: str) -> None:
+    """Make the test evaluator write official prediction files to ``out_dir`` and score nothing.
+
+    Metrics that cannot (e.g. ``HeightMapMetric``, which needs GT) are dropped.
+    """
+    from mmengine.logging import print_log
+    metrics = _evaluator_metrics(cfg.get('test_evaluator'))
+    kept = [m for m in metrics if m.get('type') in FORMAT_ONLY_METRICS]
+    if not kept:
+        raise ValueError(f'--format-only: the test evaluator has none of {FORMAT_ONLY_METRICS}')
+    for metric in kept:
+        metric.update(format_only=True, outfile_prefix=out_dir)
+    dropped = [m.get('type') for m in metrics if m not in kept]
+    if dropped:
+        print_log(f'--format-only: not running {dropped} (they score against GT)',
+                  logger='current')
+    cfg.test_evaluator = kept
 
 
 def resume_checkpoint(resume: str, work_dir: str):

@@ -10,6 +10,10 @@ flat-ground baseline (every height 0); (5) print a summary table and write
 
 Usage:
     python tools/run_demo.py [--config CONFIG] [--work-dir DIR] [--data-root DIR]
+        [--cfg-options KEY=VALUE ...]
+
+``--data-root`` is where the set is generated and what every loader and metric reads
+(docs/cpu_demo.md).
 """
 import argparse
 import json
@@ -19,12 +23,9 @@ import sys
 import time
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
-
-import numpy as np  # noqa: E402
-from mmengine.config import Config, DictAction  # noqa: E402
-from mmengine.runner import Runner  # noqa: E402
+for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools')):
+    if _path not in sys.path:
+        sys.path.insert(0, _path)
 
 DEFAULT_CONFIG = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 SUMMARY_KEYS = ('F1', 'recall', 'precision', 'category_accuracy', 'x_error_close',
@@ -41,7 +42,10 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('--image-size', type=int, nargs=2, default=(480, 320),
                         metavar=('W', 'H'))
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--cfg-options', nargs='+', action=DictAction)
+    parser.add_argument('--workers', type=int, default=2,
+                        help='generator processes (0: in this process)')
+    parser.add_argument('--cfg-options', nargs='+', metavar='KEY=VALUE',
+                        help='override settings in the config')
     return parser.parse_args()
 
 
@@ -54,12 +58,13 @@ def ensure_dataset(args: argparse.Namespace) -> None:
     from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
     print(f'==> generating the synthetic dataset into {args.data_root}')
     generate_synthetic_openlane(args.data_root, args.num_train, args.num_val, seed=args.seed,
-                                image_size=tuple(args.image_size), workers=2)
+                                image_size=tuple(args.image_size), workers=args.workers)
 
 
-def flat_ground_mae(runner: Runner) -> float:
+def flat_ground_mae(runner) -> float:
     """MAE of predicting height 0 everywhere, pooled over the valid GT cells of the val set."""
     dataset = runner.val_dataloader.dataset
+    import numpy as np
     errors, count = 0.0, 0
     for index in range(len(dataset)):
         sample = dataset[index]['data_samples']
@@ -74,11 +79,11 @@ def main() -> None:
     args = parse_args()
     os.chdir(REPO_ROOT)
     ensure_dataset(args)
-    cfg = Config.fromfile(args.config)
-    if args.cfg_options:
-        cfg.merge_from_dict(args.cfg_options)
-    cfg.work_dir = args.work_dir
-    cfg.launcher = 'none'
+    from mmengine.runner import Runner
+    from lane_tool_common import load_config  # tools/ is on sys.path (this script's folder)
+    cfg = load_config(argparse.Namespace(config=args.config, launcher='none', local_rank=0,
+                                         cfg_options=args.cfg_options, work_dir=args.work_dir,
+                                         data_root=args.data_root))
     runner = Runner.from_cfg(cfg)
     start = time.perf_counter()
     runner.train()

@@ -4,19 +4,23 @@
 Examples:
     python tools/test.py CONFIG work_dirs/xxx/epoch_24.pth
     bash tools/dist_test.sh CONFIG CHECKPOINT 8
-    python tools/test.py CONFIG CKPT --cfg-options test_evaluator.format_only=True \
-        test_evaluator.outfile_prefix=work_dirs/predictions   # official prediction JSONs
+    python tools/test.py CONFIG CKPT --format-only --out-dir work_dirs/predictions
+        # official prediction JSONs, no scoring; the same with --cfg-options:
+        # test_evaluator.0.format_only=True test_evaluator.0.outfile_prefix=work_dirs/predictions
 """
 import argparse
 
-from lane_tool_common import add_common_args, load_config
-from mmengine.runner import Runner
+from lane_tool_common import add_common_args, load_config, set_format_only
 
 
 def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description='Test (and evaluate) a 3D lane detector')
     parser.add_argument('config', help='test config file path')
     parser.add_argument('checkpoint', help='checkpoint file')
+    parser.add_argument('--format-only', action='store_true',
+                        help='write official OpenLane prediction JSONs to --out-dir instead of '
+                        'scoring (metrics that need GT are not run)')
+    parser.add_argument('--out-dir', help='output folder of --format-only')
     parser.add_argument('--show-dir', help='write the figure of every --show-interval-th frame '
                         '(LaneVisualizationHook) to <work_dir>/<timestamp>/SHOW_DIR')
     parser.add_argument('--show-interval', type=int, default=1,
@@ -24,7 +28,10 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('--show', action='store_true', help='show the figures in a window')
     parser.add_argument('--wait-time', type=float, default=2, help='seconds a window stays open')
     add_common_args(parser)
-    return parser.parse_args()
+    args = parser.parse_args()
+    if args.format_only and not args.out_dir:
+        parser.error('--format-only needs --out-dir')
+    return args
 
 
 def trigger_visualization_hook(cfg, args: argparse.Namespace) -> None:
@@ -49,8 +56,11 @@ def main() -> None:
     args = parse_args()
     cfg = load_config(args)
     cfg.load_from = args.checkpoint
+    if args.format_only:
+        set_format_only(cfg, args.out_dir)
     if args.show_dir or args.show:
         trigger_visualization_hook(cfg, args)
+    from mmengine.runner import Runner
     runner = Runner.from_cfg(cfg)
     runner.test()
 

@@ -8,14 +8,14 @@ Examples:
 import argparse
 
 from lane_tool_common import add_common_args, load_config, resume_checkpoint
-from mmengine.registry import RUNNERS
-from mmengine.runner import Runner
 
 
 def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description='Train a 3D lane detector')
     parser.add_argument('config', help='train config file path')
-    parser.add_argument('--amp', action='store_true', help='automatic mixed precision')
+    parser.add_argument('--amp', action='store_true',
+                        help='automatic mixed precision (AmpOptimWrapper, dynamic loss scale); '
+                        'CUDA GPUs only')
     parser.add_argument('--auto-scale-lr', action='store_true',
                         help='scale the lr by the real batch size (auto_scale_lr in config)')
     parser.add_argument('--sync_bn', choices=['none', 'torch', 'mmcv'], default='none',
@@ -31,7 +31,13 @@ def parse_args() -> argparse.Namespace:
 def main() -> None:
     args = parse_args()
     cfg = load_config(args)
+    from mmengine.registry import RUNNERS
+    from mmengine.runner import Runner
     if args.amp:
+        import torch
+        if not torch.cuda.is_available():
+            raise SystemExit('--amp needs a CUDA GPU (mixed precision is not supported on the '
+                             'CPU); train without it')
         optim_type = cfg.optim_wrapper.get('type', 'OptimWrapper')
         if optim_type not in ('OptimWrapper', 'AmpOptimWrapper'):
             raise ValueError(f'--amp needs an OptimWrapper, the config uses {optim_type}')

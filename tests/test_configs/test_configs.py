@@ -48,10 +48,64 @@ def data_roots(tmp_path_factory):
     return root, apollo
 
 
+#: What each kind of config must define (model bases: one of MODEL_KEYS).
+MODEL_KEYS = ('model', 'view_transform', 'official_switches')
+REQUIRED_KEYS = {
+    'datasets': ('train_dataloader', 'val_dataloader', 'test_dataloader', 'val_evaluator',
+                 'bev_grid', 'input_size'),
+    'schedules': ('optim_wrapper', 'param_scheduler', 'train_cfg'),
+    'hsdf_lane': ('default_scope', 'custom_imports'),
+}
+
+
+def _kind(path):
+    parts = Path(path).relative_to(REPO_ROOT / 'configs').parts
+    return parts[1] if parts[0] == '_base_' and len(parts) > 2 else parts[0]
+
+
+def _pipeline_steps(cfg):
+    for loader in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
+        for step in cfg[loader].dataset.get('pipeline', []):
+            yield loader, step
+
+
 @pytest.mark.parametrize('path', CONFIGS, ids=lambda p: osp.relpath(p, REPO_ROOT))
-def test_config_loads(path):
+def test_config_loads_with_the_keys_of_its_kind(path):
     cfg = Config.fromfile(path)
-    assert len(cfg.keys()) > 0
+    kind = _kind(path)
+    missing = [key for key in REQUIRED_KEYS.get(kind, ()) if key not in cfg]
+    if kind == 'hsdf_lane' and 'model' not in cfg:  # the geometry-core configs
+        missing = [key for key in ('view_transform', 'custom_imports') if key not in cfg]
+    if kind == 'models':
+        assert set(MODEL_KEYS) & set(cfg.keys()), f'none of {MODEL_KEYS}'
+    assert missing == []
+    if kind == 'schedules':  # epoch-based schedulers end with the training
+        for scheduler in cfg.param_scheduler:
+            if scheduler.get('by_epoch', True):
+                assert scheduler.end == cfg.train_cfg.max_epochs
+
+
+@pytest.mark.parametrize('path', [p for p in EXPERIMENTS if 'geometry' not in osp.basename(p)],
+                         ids=lambda p: osp.basename(p))
+def test_model_data_and_metrics_share_one_geometry(path):
+    """Targets, height maps, resizing, 2D targets and metrics use the model's grid and sizes."""
+    cfg = Config.fromfile(path)
+    model = cfg.model
+    for loader, step in _pipeline_steps(cfg):
+        if step.type in ('GenerateBEVLaneTargets', 'LoadLaneHeightMap'):
+            assert step.bev_grid == model.bev_grid, (loader, step.type)
+        if step.type == 'LoadLaneHeightMap':  # the files are on the dataset's grid
+            assert step.get('file_bev_grid', step.bev_grid) == cfg[loader].dataset.bev_grid
+        if step.type == 'LaneResize':
+            assert tuple(step.size) == tuple(model.input_size), loader
+        if step.type == 'GenerateImageLaneTargets':
+            assert tuple(step.output_size) == tuple(model.aux_head_2d.output_size), loader
+    for metric in cfg.val_evaluator:
+        if metric.type == 'HeightMapMetric':
+            assert metric.bev_grid == model.bev_grid
+    for scheduler in cfg.param_scheduler:
+        if scheduler.get('by_epoch', True):
+            assert scheduler.end == cfg.train_cfg.max_epochs
 
 
 def _point_at(dataset_cfg, root):
@@ -64,7 +118,7 @@ def test_experiment_builds(path, data_roots):
     cfg = Config.fromfile(path)
     init_default_scope(cfg.get('default_scope', 'mmdet3d'))
     if 'model' not in cfg:  # the geometry-core configs
-        assert MODELS.build(cfg.view_transform) is not None
+        assert type(MODELS.build(cfg.view_transform)).__name__ == cfg.view_transform.type
         return
     if cfg.model.backbone.get('init_cfg'):  # ImageNet weights: never downloaded in tests
         cfg.model.backbone.init_cfg = None
@@ -84,4 +138,4 @@ def test_experiment_builds(path, data_roots):
     for metric_cfg in cfg.val_evaluator:
         if 'data_root' in metric_cfg:
             metric_cfg.data_root = root
-        assert METRICS.build(metric_cfg) is not None
+        assert type(METRICS.build(metric_cfg)).__name__ == metric_cfg.type

@@ -6,6 +6,7 @@ import torch
 from lane_fixture_writer import BEV_GRID, IMAGE_SIZE, write_openlane_frame
 
 from projects.HSDF_Lane.hsdf_lane import datasets  # noqa: F401  (registers the classes)
+from projects.HSDF_Lane.hsdf_lane.models import heads, losses
 from projects.HSDF_Lane.hsdf_lane.registry import DATASETS
 
 SEGMENT = 'segment-7_with_camera_labels'
@@ -72,8 +73,6 @@ def test_every_target_has_the_detector_shapes_and_dtypes(tmp_path):
 
 
 def test_targets_feed_the_detector_losses(tmp_path):
-    heads = pytest.importorskip('projects.HSDF_Lane.hsdf_lane.models.heads')
-    losses = pytest.importorskip('projects.HSDF_Lane.hsdf_lane.models.losses')
     dataset = _dataset(str(tmp_path), test_mode=False)
     samples = [dataset[i]['data_samples'] for i in range(2)]
 

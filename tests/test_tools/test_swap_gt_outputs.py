@@ -1,6 +1,9 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """tools/analysis_tools/swap_gt_outputs.py: GT maps swapped in give the expected scores."""
 import importlib.util
+import json
+import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -50,23 +53,50 @@ def test_swapped_outputs_replace_only_the_named_maps():
     assert torch.all(height['height'] == 0.7) and height['seg'] is outputs['seg']
 
 
-def test_all_gt_maps_score_near_one_with_an_untrained_model(tmp_path):
-    tool = _load_tool()
+@pytest.fixture(scope='module')
+def untrained(tmp_path_factory):
+    """(data root, checkpoint of an untrained demo model)."""
+    tmp_path = tmp_path_factory.mktemp('swap')
     root = str(tmp_path / 'data')
     generate_synthetic_openlane(root, 2, 3, seed=3, image_size=(320, 224), progress=False)
+    init_default_scope('mmdet3d')
+    model = MODELS.build(Config.fromfile(str(CONFIG)).model)
+    checkpoint = str(tmp_path / 'untrained.pth')
+    save_checkpoint(dict(state_dict=model.state_dict()), checkpoint)
+    return root, checkpoint
+
+
+def test_all_gt_maps_score_near_one_with_an_untrained_model(tmp_path, untrained, monkeypatch):
+    """The CLI with --data-root, --work-dir and in-process loaders (num_workers=0 alone)."""
+    tool = _load_tool()
+    root, checkpoint = untrained
+    out, work_dir = tmp_path / 'table.json', tmp_path / 'work'
+    monkeypatch.setattr(sys, 'argv', [
+        'swap_gt_outputs.py', str(CONFIG), checkpoint, '--data-root', root, '--work-dir',
+        str(work_dir), '--out', str(out), '--cfg-options', 'train_dataloader.num_workers=0',
+        'val_dataloader.num_workers=0', 'test_dataloader.num_workers=0'
+    ])
+    tool.main()
+    table = json.loads(out.read_text())
+    assert set(table) == set(tool.VARIANTS)
+    assert table['gt_all']['F1'] >= 0.9 and table['gt_all']['x_error_close'] < 0.05
+    assert table['gt_all']['z_error_close'] < 0.05
+    assert table['pred']['F1'] < table['gt_all']['F1']
+    assert list(work_dir.glob('*/*.log')), 'the Runner log goes to --work-dir'
+
+
+def test_without_work_dir_nothing_is_written(tmp_path, untrained, monkeypatch):
+    tool = _load_tool()
+    root, checkpoint = untrained
     cfg = Config.fromfile(str(CONFIG))
     for loader in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
         cfg[loader].dataset.data_root = root
         cfg[loader].num_workers = 0
         cfg[loader].persistent_workers = False
     cfg.val_evaluator[0].data_root = root
-    cfg.work_dir = str(tmp_path / 'work')
-    init_default_scope('mmdet3d')
-    model = MODELS.build(cfg.model)
-    checkpoint = str(tmp_path / 'untrained.pth')
-    save_checkpoint(dict(state_dict=model.state_dict()), checkpoint)
-    table = tool.swap_gt_outputs(cfg, checkpoint)
-    assert set(table) == set(tool.VARIANTS)
-    assert table['gt_all']['F1'] >= 0.9 and table['gt_all']['x_error_close'] < 0.05
-    assert table['gt_all']['z_error_close'] < 0.05
-    assert table['pred']['F1'] < table['gt_all']['F1']
+    cwd = tmp_path / 'cwd'
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    table = tool.swap_gt_outputs(cfg, checkpoint, num_frames=1)
+    assert table['gt_all']['F1'] >= 0.9
+    assert os.listdir(cwd) == []

@@ -5,7 +5,14 @@
 * a run stopped after its first epoch and restarted with --resume ends with the metrics of an
   uninterrupted run (deterministic mode);
 * a 2-process gloo run (dist_train.sh) trains, and its distributed evaluation equals a
-  1-process evaluation of its checkpoint.
+  1-process evaluation of its checkpoint;
+* ``--data-root`` alone points every loader and metric at the data, ``num_workers=0`` works
+  without ``persistent_workers=False``, and ``test.py --format-only --out-dir`` writes one
+  official prediction JSON per validation frame.
+
+The runs pin the cosine schedule to 2 epochs, so the 1-epoch run that is resumed follows the
+same learning rates as the 2-epoch run (a plain ``train_cfg.max_epochs`` override would move the
+schedule's end with it).
 
 The height-map MAE is compared besides F1: it depends on every weight, so equal values mean
 equal models, also when the tiny model finds few lanes. Values agree to float noise (different
@@ -15,6 +22,7 @@ import glob
 import json
 import os
 import os.path as osp
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -38,17 +46,19 @@ def data_root(tmp_path_factory):
 
 def _options(data_root, max_epochs=2):
     return [
-        f'train_dataloader.dataset.data_root={data_root}',
-        f'val_dataloader.dataset.data_root={data_root}',
-        f'test_dataloader.dataset.data_root={data_root}',
-        f'val_evaluator.0.data_root={data_root}', f'test_evaluator.0.data_root={data_root}',
-        'train_dataloader.batch_size=2', 'train_dataloader.num_workers=0',
-        'train_dataloader.persistent_workers=False', 'val_dataloader.num_workers=0',
-        'val_dataloader.persistent_workers=False', 'test_dataloader.num_workers=0',
-        'test_dataloader.persistent_workers=False', f'train_cfg.max_epochs={max_epochs}',
+        '--data-root', data_root, '--cfg-options', 'train_dataloader.batch_size=2',
+        'train_dataloader.num_workers=0', 'val_dataloader.num_workers=0',
+        'test_dataloader.num_workers=0', f'train_cfg.max_epochs={max_epochs}',
+        'param_scheduler.1.end=2', 'param_scheduler.1.T_max=2',
         'default_hooks.checkpoint.interval=1', 'randomness.deterministic=True',
         'env_cfg.dist_cfg.backend=gloo'
     ]
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(('127.0.0.1', 0))
+        return sock.getsockname()[1]
 
 
 def _run(args, **env):
@@ -81,15 +91,16 @@ def _assert_same(actual, expected, tol=1e-6):
 
 def _train(work_dir, data_root, *extra, max_epochs=2):
     return _run([sys.executable, 'tools/train.py', CONFIG, '--work-dir', str(work_dir),
-                 *extra, '--cfg-options', *_options(data_root, max_epochs)])
+                 *extra, *_options(data_root, max_epochs)])
 
 
 def _test(work_dir, checkpoint, data_root):
     _run([sys.executable, 'tools/test.py', CONFIG, str(checkpoint), '--work-dir', str(work_dir),
-          '--cfg-options', *_options(data_root)])
+          *_options(data_root)])
     return _last_metrics(str(work_dir))
 
 
+@pytest.mark.slow
 def test_test_tool_reproduces_training_metrics_and_resume_matches(tmp_path, data_root):
     straight = tmp_path / 'straight'
     _train(straight, data_root)
@@ -102,12 +113,25 @@ def test_test_tool_reproduces_training_metrics_and_resume_matches(tmp_path, data
     _train(resumed, data_root, '--resume')
     _assert_same(_last_metrics(str(resumed)), trained)
 
+    predictions = tmp_path / 'predictions'
+    _run([sys.executable, 'tools/test.py', CONFIG, str(straight / 'epoch_2.pth'), '--format-only',
+          '--out-dir', str(predictions), '--work-dir', str(tmp_path / 'format'),
+          *_options(data_root)])
+    written = sorted(osp.relpath(p, predictions)
+                     for p in glob.glob(str(predictions / '**' / '*.json'), recursive=True))
+    with open(osp.join(data_root, 'lane3d_1000', 'test', 'validation.txt')) as handle:
+        frames = sorted(line.strip()[:-len('.jpg')] + '.json' for line in handle)
+    assert written == frames
+    with open(predictions / frames[0]) as handle:
+        assert set(json.load(handle)) >= {'file_path', 'lane_lines'}
 
+
+@pytest.mark.slow
 def test_two_process_gloo_training_and_evaluation(tmp_path, data_root):
     work_dir = tmp_path / 'dist'
     _run(['bash', 'tools/dist_train.sh', CONFIG, '2', '--work-dir', str(work_dir),
-          '--cfg-options', *_options(data_root)],
-         PORT='29531', PYTHON=sys.executable)
+          *_options(data_root)],
+         PORT=str(_free_port()), PYTHON=sys.executable)
     distributed = _last_metrics(str(work_dir))
     single = _test(tmp_path / 'single', work_dir / 'epoch_2.pth', data_root)
     _assert_same(distributed, single)

@@ -20,25 +20,22 @@ was trained against.
 
 Usage:
     python tools/analysis_tools/swap_gt_outputs.py CONFIG CHECKPOINT [--num-frames N]
-        [--cfg-options ...] [--out FILE.json]
+        [--data-root DIR] [--work-dir DIR] [--cfg-options ...] [--out FILE.json]
+
+The Runner's log goes to ``--work-dir`` (default: a temporary folder, removed at the end).
 """
 import argparse
 import copy
 import json
 import os.path as osp
 import sys
-from typing import Dict, List
+import tempfile
+from typing import Dict, List, Optional
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
-
-import torch  # noqa: E402
-import torch.nn.functional as F  # noqa: E402
-from mmengine.config import Config, DictAction  # noqa: E402
-from mmengine.runner import Runner, load_checkpoint  # noqa: E402
-
-from projects.HSDF_Lane.hsdf_lane.registry import METRICS  # noqa: E402
+for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools')):
+    if _path not in sys.path:
+        sys.path.insert(0, _path)
 
 VARIANTS = ('pred', 'gt_embedding', 'gt_seg', 'gt_height', 'gt_seg_embedding', 'gt_all')
 REPORTED = ('F1', 'recall', 'precision', 'x_error_close', 'x_error_far', 'z_error_close',
@@ -55,11 +52,14 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('checkpoint')
     parser.add_argument('--num-frames', type=int, help='only the first N validation frames')
     parser.add_argument('--out', help='also write the table as JSON')
-    parser.add_argument('--cfg-options', nargs='+', action=DictAction)
+    parser.add_argument('--data-root', help='data root of the loaders and metrics')
+    parser.add_argument('--work-dir', help='Runner work dir (default: a temporary folder)')
+    parser.add_argument('--cfg-options', nargs='+', metavar='KEY=VALUE',
+                        help='override settings in the config')
     return parser.parse_args()
 
 
-def swapped_outputs(outputs: Dict[str, torch.Tensor], samples: List, variant: str) -> Dict:
+def swapped_outputs(outputs: Dict, samples: List, variant: str) -> Dict:
     """The BEV maps of a batch with the maps ``variant`` names replaced by GT.
 
     Args:
@@ -71,6 +71,8 @@ def swapped_outputs(outputs: Dict[str, torch.Tensor], samples: List, variant: st
     Returns:
         dict[str, Tensor]: the four maps, as the post-processor takes them.
     """
+    import torch
+    import torch.nn.functional as F
     maps = {key: outputs[key] for key in ('seg', 'embedding', 'offset', 'height')}
     targets = [sample.gt_bev_targets for sample in samples]
     if variant in ('gt_embedding', 'gt_seg_embedding', 'gt_all'):
@@ -89,20 +91,31 @@ def swapped_outputs(outputs: Dict[str, torch.Tensor], samples: List, variant: st
     return maps
 
 
-def swap_gt_outputs(cfg: Config, checkpoint: str, num_frames: int = 0) -> Dict[str, Dict]:
+def swap_gt_outputs(cfg,
+                    checkpoint: str,
+                    num_frames: int = 0,
+                    work_dir: Optional[str] = None) -> Dict[str, Dict]:
     """Score ``checkpoint`` on the validation split of ``cfg`` once per variant.
 
     Args:
         cfg (Config): the training config.
         checkpoint (str): checkpoint file.
         num_frames (int): only the first N frames (0: all).
+        work_dir (str, optional): the Runner's work dir; a temporary folder (removed) when None.
 
     Returns:
         dict[str, dict[str, float]]: per variant of :data:`VARIANTS`, the metrics in
         :data:`REPORTED`.
     """
+    if work_dir is None:
+        with tempfile.TemporaryDirectory(prefix='swap_gt_outputs_') as folder:
+            return swap_gt_outputs(cfg, checkpoint, num_frames, folder)
+    import torch
+    from mmengine.runner import Runner, load_checkpoint
+
+    from projects.HSDF_Lane.hsdf_lane.registry import METRICS
     cfg = copy.deepcopy(cfg)
-    cfg.work_dir = osp.join('work_dirs', 'swap_gt_outputs')
+    cfg.work_dir = work_dir
     cfg.log_level = 'WARNING'
     dataset = cfg.val_dataloader.dataset
     dataset.pipeline = [step for step in cfg.train_pipeline if step['type'] not in SKIPPED_STEPS]
@@ -138,10 +151,12 @@ def swap_gt_outputs(cfg: Config, checkpoint: str, num_frames: int = 0) -> Dict[s
 
 def main() -> None:
     args = parse_args()
-    cfg = Config.fromfile(args.config)
-    if args.cfg_options:
-        cfg.merge_from_dict(args.cfg_options)
-    table = swap_gt_outputs(cfg, args.checkpoint, args.num_frames or 0)
+    from lane_tool_common import load_config
+    work_dir = args.work_dir
+    cfg = load_config(argparse.Namespace(config=args.config, launcher='none', local_rank=0,
+                                         cfg_options=args.cfg_options, work_dir=work_dir,
+                                         data_root=args.data_root))
+    table = swap_gt_outputs(cfg, args.checkpoint, args.num_frames or 0, work_dir)
     print(f'{"variant":<18}' + ''.join(f'{key:>15}' for key in REPORTED))
     for variant, row in table.items():
         print(f'{variant:<18}' + ''.join(f'{row[key]:>15.4f}' for key in REPORTED))

@@ -2,46 +2,46 @@
 """Time the OpenLane data pipeline per frame on one CPU core: each transform, the training
 targets alone (height map + BEV + 2D) and the whole pipeline.
 
-The BEV grid and the training pipeline are those of a dataset config (default
-``configs/_base_/datasets/openlane-1000.py``); ``--size`` overrides its ``LaneResize``.
+The dataset (its BEV grid, the grid of the height-map files) and the training pipeline are those
+of a config's ``train_dataloader`` (default ``configs/_base_/datasets/openlane-1000.py``; an
+experiment config such as the CPU demo's works too); ``--size`` overrides its ``LaneResize``.
 
 Usage (on a synthetic set from ``tools/create_synthetic_openlane.py`` or real OpenLane):
     python tools/benchmarks/benchmark_data_pipeline.py DATA_ROOT [--split training] \
         [--ann-file openlane_lane3d_1000_infos_training.pkl] [--num-frames 50] [--repeats 3] \
         [--config configs/_base_/datasets/openlane-1000.py] [--size H W]
 """
+import argparse
+import copy
 import os
-
-for _name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
-    os.environ[_name] = '1'
-
-import argparse  # noqa: E402
-import copy  # noqa: E402
-import os.path as osp  # noqa: E402
-import time  # noqa: E402
-from collections import OrderedDict  # noqa: E402
-from typing import List, Optional, Tuple  # noqa: E402
-
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
-from mmengine.config import Config  # noqa: E402
-
-from projects.HSDF_Lane.hsdf_lane import datasets  # noqa: E402,F401  (registers the classes)
-from projects.HSDF_Lane.hsdf_lane.registry import DATASETS, TRANSFORMS  # noqa: E402
+import os.path as osp
+import time
+from collections import OrderedDict
+from typing import List, Optional, Tuple
 
 TARGET_STAGES = ('LoadLaneHeightMap', 'GenerateBEVLaneTargets', 'GenerateImageLaneTargets')
 DEFAULT_CONFIG = osp.join(osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__)))),
                           'configs', '_base_', 'datasets', 'openlane-1000.py')
 
 
-def train_pipeline(cfg: Config, size: Optional[Tuple[int, int]]) -> List[dict]:
-    """The config's training pipeline, with ``LaneResize`` set to ``size`` if given."""
-    pipeline = copy.deepcopy(cfg.train_pipeline)
+def train_pipeline(dataset_cfg, size: Optional[Tuple[int, int]]) -> List[dict]:
+    """The training dataset's pipeline, with ``LaneResize`` set to ``size`` if given."""
+    pipeline = copy.deepcopy(dataset_cfg.pipeline)
     for step in pipeline:
         if step['type'] == 'LaneResize' and size is not None:
             step['size'] = size
     return pipeline
+
+
+def dataset_config(cfg, args: argparse.Namespace) -> dict:
+    """The config's training dataset pointed at ``args`` (root, split, info file), no pipeline."""
+    dataset = copy.deepcopy(cfg.train_dataloader.dataset)
+    if dataset.get('type') != 'OpenLaneDataset':
+        raise SystemExit(f'{args.config}: the training dataset is {dataset.get("type")}, this '
+                         'benchmark reads OpenLane-layout data (OpenLaneDataset)')
+    dataset.update(data_root=args.data_root, split=args.split, version=args.version,
+                   ann_file=args.ann_file, pipeline=[])
+    return dataset
 
 
 def parse_args() -> argparse.Namespace:
@@ -53,37 +53,23 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('--num-frames', type=int, default=50)
     parser.add_argument('--repeats', type=int, default=3)
     parser.add_argument('--config', default=DEFAULT_CONFIG,
-                        help='dataset config giving the BEV grid and the training pipeline')
+                        help='config whose train_dataloader gives the dataset (grids) and the '
+                        'training pipeline')
     parser.add_argument('--size', type=int, nargs=2, help='network input h w (default: the '
                         "config's)")
     return parser.parse_args()
 
 
-def main() -> None:
-    args = parse_args()
-    cfg = Config.fromfile(args.config)
-    pipeline = train_pipeline(cfg, tuple(args.size) if args.size else None)
-    input_size = next(step['size'] for step in pipeline if step['type'] == 'LaneResize')
-    torch.set_num_threads(1)
-    cv2.setNumThreads(1)
-    start = time.perf_counter()
-    dataset = DATASETS.build(
-        dict(type='OpenLaneDataset',
-             data_root=args.data_root,
-             split=args.split,
-             version=args.version,
-             ann_file=args.ann_file,
-             bev_grid=cfg.bev_grid))
-    startup = time.perf_counter() - start
-    transforms = [TRANSFORMS.build(step) for step in pipeline]
+def time_stages(dataset, transforms: list, num_frames: int, repeats: int):
+    """Milliseconds of ``get_data_info`` and every transform, per frame and repeat.
+
+    Returns:
+        tuple: name -> list of ms, lanes per frame, and the original image shape.
+    """
     names = ['get_data_info'] + [type(t).__name__ for t in transforms]
-    num_frames = min(args.num_frames, len(dataset))
-    if num_frames == 0:
-        raise SystemExit(f'no frames under {args.data_root}')
-    np.random.seed(0)
     times = OrderedDict((name, []) for name in names)
     lanes_per_frame, image_shape = [], None
-    for repeat in range(args.repeats + 1):  # the first pass warms caches and is not counted
+    for repeat in range(repeats + 1):  # the first pass warms caches and is not counted
         for index in range(num_frames):
             tick = time.perf_counter()
             results = dataset.get_data_info(index)
@@ -98,6 +84,36 @@ def main() -> None:
                 if repeat == 1:
                     lanes_per_frame.append(len(results['data_samples'].gt_lanes_3d))
                     image_shape = results['data_samples'].ori_shape
+    return times, lanes_per_frame, image_shape
+
+
+def main() -> None:
+    args = parse_args()
+    for name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+        os.environ[name] = '1'  # before NumPy and torch are imported
+    import cv2
+    import numpy as np
+    import torch
+    from mmengine.config import Config
+
+    from projects.HSDF_Lane.hsdf_lane import datasets  # noqa: F401  (registers the classes)
+    from projects.HSDF_Lane.hsdf_lane.registry import DATASETS, TRANSFORMS
+    cfg = Config.fromfile(args.config)
+    dataset_cfg = dataset_config(cfg, args)
+    pipeline = train_pipeline(cfg.train_dataloader.dataset, tuple(args.size) if args.size else None)
+    input_size = next(step['size'] for step in pipeline if step['type'] == 'LaneResize')
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    start = time.perf_counter()
+    dataset = DATASETS.build(dataset_cfg)
+    startup = time.perf_counter() - start
+    transforms = [TRANSFORMS.build(step) for step in pipeline]
+    num_frames = min(args.num_frames, len(dataset))
+    if num_frames == 0:
+        raise SystemExit(f'no frames under {args.data_root}')
+    np.random.seed(0)
+    times, lanes_per_frame, image_shape = time_stages(dataset, transforms, num_frames,
+                                                      args.repeats)
     per_frame = {name: np.asarray(values) for name, values in times.items()}
     targets = sum(per_frame[name] for name in TARGET_STAGES)
     total = sum(per_frame.values())

@@ -80,7 +80,8 @@ def test_lane_and_weather_ranges_reach_the_scene():
 
 def test_cli_applies_config_file_then_set(tmp_path, capsys):
     config_file = tmp_path / 'harder.json'
-    config_file.write_text(json.dumps(dict(speed_range=[10, 30], weather_probabilities=dict(fog=1))))
+    overrides = dict(speed_range=[10, 30], weather_probabilities=dict(fog=1))
+    config_file.write_text(json.dumps(overrides))
     cli.main(['--show-config', '--scene-config', str(config_file), '--set', 'speed_range=(12,20)',
               '--frames-per-segment', '3'])
     shown = json.loads(capsys.readouterr().out)

@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from projects.HSDF_Lane.hsdf_lane.evaluation import OpenLaneMetric
+from projects.HSDF_Lane.hsdf_lane.evaluation.metrics import openlane_metric
 from projects.HSDF_Lane.hsdf_lane.evaluation.functional import load_pred_frame
 from projects.HSDF_Lane.hsdf_lane.registry import METRICS
 from projects.HSDF_Lane.hsdf_lane.structures import LaneDataSample
@@ -87,3 +88,33 @@ def test_bad_inputs_raise(samples, tmp_path):
     del broken['pred_lanes_3d']
     with pytest.raises(ValueError, match='a.jpg: data sample has no "pred_lanes_3d"'):
         OpenLaneMetric().process({}, [broken])
+
+
+def test_scenario_lists_resolve_against_the_dataset_root(samples, tmp_path):
+    (tmp_path / 'up.txt').write_text('validation/s/b.jpg\n')
+    metric = OpenLaneMetric(scenario_lists=dict(up_down='up.txt'))  # no data_root: checked later
+    metric.dataset_meta = dict(data_root=str(tmp_path))
+    metric.process({}, samples)
+    assert metric.evaluate(2)['openlane/up_down/frames'] == 1
+    missing = OpenLaneMetric(scenario_lists=dict(curve='none.txt'))
+    missing.dataset_meta = dict(data_root=str(tmp_path))
+    missing.process({}, samples)
+    with pytest.raises(ValueError, match=f'resolved to {tmp_path}/none.txt'):
+        missing.evaluate(2)
+
+
+def test_unevaluated_scenario_frames_warn_once_and_empty_scenarios_are_left_out(
+        samples, tmp_path, monkeypatch):
+    logged = []
+    monkeypatch.setattr(openlane_metric, 'print_log', lambda message, **_: logged.append(message))
+    (tmp_path / 'up.txt').write_text('validation/s/b.jpg\nvalidation/s/c.jpg\n')
+    (tmp_path / 'night.txt').write_text('validation/s/d.jpg\n')
+    metric = OpenLaneMetric(data_root=str(tmp_path),
+                            scenario_lists=dict(up_down='up.txt', night='night.txt'))
+    for _ in range(2):  # two validations with the same frames
+        metric.process({}, samples)
+        metrics = metric.evaluate(2)
+    assert metrics['openlane/up_down/frames'] == 1
+    assert not any(key.startswith('openlane/night/') for key in metrics)
+    warnings = [message for message in logged if 'not evaluated' in message]
+    assert len(warnings) == 1 and 'up_down 1/2, night 1/1' in warnings[0]

@@ -75,9 +75,11 @@ def test_loss_mode_finite_and_gradients_reach_every_parameter(tiny):
         assert grad.abs().sum() > 0, name
 
 
-def test_predict_and_tensor_modes(tiny):
+def test_predict_and_tensor_modes(tiny, monkeypatch):
     model, images, samples = tiny
     model.eval()
+    # Every cell above the threshold, so the untrained model's maps still give lanes to check.
+    monkeypatch.setattr(model.post_processor, 'seg_threshold', -1e9)
     with torch.no_grad():
         raw = model(images, samples, mode='tensor')
         results = model(images, [s.clone() for s in samples], mode='predict')
@@ -92,6 +94,7 @@ def test_predict_and_tensor_modes(tiny):
         assert len(lanes.points) == len(lanes.scores) == len(lanes.labels)
         for points in lanes.points:
             assert points.shape[1] == 3 and np.all(np.diff(points[:, 1]) > 0)
+    assert sum(len(sample.pred_lanes_3d.points) for sample in results) > 0
 
 
 def test_predict_lifts_lanes_into_the_ground_frame(tiny):

@@ -1,6 +1,4 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-import math
-
 import pytest
 import torch
 
@@ -14,9 +12,9 @@ def _num_params(module: torch.nn.Module) -> int:
 
 @pytest.mark.parametrize('in_channels, expected', [(1024, 2_360_065), (256, 590_593)])
 def test_parameter_count_matches_official(in_channels, expected):
-    # 3*3*C*256 (conv, no bias) + 2*256 (BN) + 256 + 1 (1x1 conv with bias)
+    # The official head's counts: 3x3 conv C -> 256 without bias, BN (256 weights + 256 biases),
+    # 1x1 conv 256 -> 1 with bias (257).
     assert _num_params(LaneHeatmapHead(in_channels)) == expected
-    assert 9 * in_channels * 256 + 512 + 257 == expected
 
 
 def test_build_from_registry_and_forward_shape():
@@ -28,39 +26,34 @@ def test_build_from_registry_and_forward_shape():
 
 def test_focal_loss_hand_computed():
     head = LaneHeatmapHead(4, feat_channels=4)
-    # One positive cell (target 1, p = 0.8) and one negative cell (target 0.5, p = 0.3).
+    # One positive cell (target 1, p = 0.8) and one negative cell (target 0.5, p = 0.3):
+    # positive (1 - 0.8)^2 * -ln 0.8 = 0.0089257, negative (1 - 0.5)^4 * 0.3^2 * -ln 0.7
+    # = 0.0020063; loss weight 5, one positive: 5 * 0.0109320 = 0.0546602.
     heatmap = torch.tensor([0.8, 0.3]).view(1, 1, 1, 2)
     target = torch.tensor([1.0, 0.5]).view(1, 1, 1, 2)
-    positive = (1 - 0.8)**2 * -math.log(0.8)  # 0.0089257
-    negative = (1 - 0.5)**4 * 0.3**2 * -math.log(1 - 0.3)  # 0.0020063
-    expected = 5.0 * (positive + negative) / 1  # loss weight 5, one positive
-    assert expected == pytest.approx(0.0546602, abs=1e-7)
     loss = head.loss(heatmap, target)['loss_heatmap']
-    assert loss.item() == pytest.approx(expected, rel=1e-5)
+    assert loss.item() == pytest.approx(0.0546602, rel=1e-5)
 
 
 def test_focal_loss_normalised_by_number_of_positives():
     head = LaneHeatmapHead(4, feat_channels=4)
+    # 5 * (0.2^2 * -ln 0.8 + 0.4^2 * -ln 0.6 + 0.3^2 * -ln 0.7) / 2 positives
+    # = 5 * (0.0089257 + 0.0817321 + 0.0321007) / 2 = 0.3068965.
     heatmap = torch.tensor([0.8, 0.6, 0.3]).view(1, 1, 1, 3)
     target = torch.tensor([1.0, 1.0, 0.0]).view(1, 1, 1, 3)
-    expected = 5.0 * (0.2**2 * -math.log(0.8) + 0.4**2 * -math.log(0.6) +
-                      0.3**2 * -math.log(0.7)) / 2
-    assert head.loss(heatmap, target)['loss_heatmap'].item() == pytest.approx(expected, rel=1e-5)
+    assert head.loss(heatmap, target)['loss_heatmap'].item() == pytest.approx(0.3068965, rel=1e-5)
 
 
 def test_focal_loss_clamps_probabilities_and_divides_by_at_least_one():
     head = LaneHeatmapHead(4, feat_channels=4)
-    # p = 1 on a negative cell: log(1 - p) is -inf without the clamp to 1 - 1e-6.
+    # p = 1 on a negative cell: log(1 - p) is -inf without the clamp to 1 - 1e-6. In float32
+    # 1 - 1e-6 is 0.99999899 (spacing 6e-8 near 1), so 1 - p = 1.0133e-6 and the loss is
+    # 5 * 0.99999899^2 * -ln(1.0133e-6) = 69.0115 (no positives: divided by 1).
     heatmap = torch.tensor([1.0, 0.0]).view(1, 1, 1, 2)
     target = torch.zeros(1, 1, 1, 2)
-    # 1 - 1e-6 rounds to 0.99999899 in float32 (spacing 6e-8 near 1), so 1 - p = 1.0133e-6.
-    clamped = torch.tensor(1 - 1e-6, dtype=torch.float32).item()
-    assert 1 - clamped == pytest.approx(1.0133e-6, rel=1e-4)
-    expected = 5.0 * clamped**2 * -math.log(1 - clamped)  # no positives: divided by 1
-    assert expected == pytest.approx(69.0114, abs=1e-3)
     loss = head.loss(heatmap, target)['loss_heatmap']
     assert torch.isfinite(loss)
-    assert loss.item() == pytest.approx(expected, rel=1e-5)
+    assert loss.item() == pytest.approx(69.0115, rel=1e-5)
 
 
 def test_grad_scale_scales_only_the_input_gradient():

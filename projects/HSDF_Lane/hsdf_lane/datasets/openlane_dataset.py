@@ -33,7 +33,10 @@ def scan_openlane_annotations(ann_dir: str, split: str) -> List[str]:
     """
     split_dir = osp.join(ann_dir, split)
     if not osp.isdir(split_dir):
-        raise FileNotFoundError(f'OpenLane annotation folder {split_dir} does not exist')
+        raise FileNotFoundError(
+            f'OpenLane annotation folder {split_dir} does not exist (resolved to '
+            f'{osp.abspath(split_dir)}); point the dataset at the data with --data-root DIR '
+            '(tools/train.py, tools/test.py) or data_root in the config')
     frames = []
     for segment in sorted(os.listdir(split_dir)):
         segment_dir = osp.join(split_dir, segment)

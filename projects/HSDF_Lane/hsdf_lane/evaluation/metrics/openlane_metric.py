@@ -1,5 +1,6 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """``OpenLaneMetric``: the official OpenLane 3D-lane metric as an mmengine metric."""
+import logging
 import os.path as osp
 from collections import OrderedDict
 from typing import Dict, Optional, Sequence
@@ -28,10 +29,13 @@ class OpenLaneMetric(BaseMetric):
 
     Args:
         mode (str): ``'official'`` (default) or ``'bevlanedet'``.
-        data_root (str, optional): root that ``scenario_lists`` and ``gt_dir`` are relative to.
+        data_root (str, optional): root that ``scenario_lists`` and ``gt_dir`` are relative to;
+            when None, the evaluated dataset's ``data_root`` (from ``dataset_meta``).
         scenario_lists (dict[str, str], optional): name -> OpenLane list file, e.g.
             ``dict(up_down='lane3d_1000/test/1000_up_down.txt', ...)``; each adds the metrics
-            of its frames under ``<name>/...``. The whole set is reported without a name.
+            of its frames under ``<name>/...``. The whole set is reported without a name. A
+            scenario none of whose frames were evaluated is left out of the metrics, and the
+            frames of the lists that were not evaluated are reported in one warning.
         gt_dir (str, optional): read GT from ``<gt_dir>/<file_path>.json`` (official JSON,
             converted with ``openlane_lane_to_ground``) instead of ``gt_lanes_3d``.
         score_threshold (float, optional): drop predicted lanes whose score is below it
@@ -57,20 +61,44 @@ class OpenLaneMetric(BaseMetric):
         super().__init__(collect_device=collect_device, prefix=prefix)
         self.mode = check_eval_mode(mode)
         self.data_root = data_root
-        self.gt_dir = self._resolve(gt_dir) if gt_dir else None
-        self.scenario_lists = OrderedDict(
-            (name, self._resolve(path)) for name, path in (scenario_lists or {}).items())
-        for name, path in self.scenario_lists.items():
-            if not osp.isfile(path):
-                raise ValueError(f'OpenLaneMetric: scenario list {name!r} ({path}) not found')
+        self._gt_dir = gt_dir
+        self._scenario_lists = OrderedDict(scenario_lists or {})
+        if data_root is not None:  # otherwise checked once the dataset's root is known
+            self._check_scenario_lists()
+        self._last_unevaluated = None
         if format_only and not outfile_prefix:
             raise ValueError('OpenLaneMetric: format_only=True needs outfile_prefix')
         self.score_threshold = score_threshold
         self.format_only = format_only
         self.outfile_prefix = outfile_prefix
 
+    @property
+    def root(self) -> Optional[str]:
+        """``data_root``, or the evaluated dataset's when not given."""
+        if self.data_root is not None:
+            return self.data_root
+        return (self.dataset_meta or {}).get('data_root')
+
     def _resolve(self, path: str) -> str:
-        return path if osp.isabs(path) or not self.data_root else osp.join(self.data_root, path)
+        root = self.root
+        return path if osp.isabs(path) or not root else osp.join(root, path)
+
+    @property
+    def gt_dir(self) -> Optional[str]:
+        """The resolved ``gt_dir`` (None: GT from the data samples)."""
+        return self._resolve(self._gt_dir) if self._gt_dir else None
+
+    @property
+    def scenario_lists(self) -> Dict[str, str]:
+        """Scenario name -> resolved list file."""
+        return OrderedDict(
+            (name, self._resolve(path)) for name, path in self._scenario_lists.items())
+
+    def _check_scenario_lists(self) -> None:
+        for name, path in self.scenario_lists.items():
+            if not osp.isfile(path):
+                raise ValueError(f'OpenLaneMetric: scenario list {name!r} ({path}, resolved to '
+                                 f'{osp.abspath(path)}; data_root {self.root!r}) not found')
 
     def _predictions(self, sample: dict, name: str):
         instances = sample_field(sample, 'pred_lanes_3d', name)
@@ -149,19 +177,32 @@ class OpenLaneMetric(BaseMetric):
                 logger='current')
             return {}
         metrics = self._summary('', results)
+        self._check_scenario_lists()
+        unevaluated = []
         for name, list_file in self.scenario_lists.items():
             wanted = {frame_key(line) for line in read_frame_list(list_file)}
             selected = [item for item in results if item['key'] in wanted]
             if len(selected) < len(wanted):
-                print_log(
-                    f'OpenLaneMetric: {len(wanted) - len(selected)} of {len(wanted)} '
-                    f'frames of scenario {name!r} were not evaluated',
-                    logger='current',
-                    level=30)
-            metrics.update(self._summary(f'{name}/', selected))
+                unevaluated.append(f'{name} {len(wanted) - len(selected)}/{len(wanted)}')
+            if selected:  # a scenario without evaluated frames has no metrics (not F1 0)
+                metrics.update(self._summary(f'{name}/', selected))
+        self._warn_unevaluated(unevaluated)
         if unseen is not None:
             metrics['skipped_frames'] = unseen
         return metrics
+
+    def _warn_unevaluated(self, unevaluated: list) -> None:
+        """One warning for all scenario lists with frames that were not evaluated; repeated
+        validations only warn again when the counts change."""
+        if not unevaluated or unevaluated == self._last_unevaluated:
+            return
+        self._last_unevaluated = unevaluated
+        print_log(
+            'OpenLaneMetric: frames of the scenario lists that were not evaluated (not in the '
+            f'evaluated split, or skipped): {", ".join(unevaluated)}; scenarios with none '
+            'evaluated are left out of the metrics',
+            logger='current',
+            level=logging.WARNING)
 
     def _summary(self, prefix: str, results: list) -> Dict[str, float]:
         accumulator = OpenLaneAccumulator()

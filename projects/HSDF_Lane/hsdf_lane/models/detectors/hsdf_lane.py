@@ -194,7 +194,7 @@ class HSDFLane(BaseModel):
         raise ValueError(f'HSDFLane: mode must be "loss", "predict" or "tensor", got {mode!r}')
 
     def loss(self, inputs: Tensor, data_samples: SampleList) -> Dict[str, Tensor]:
-        """Every loss of eq. 13 / S5-S12, each under its own name.
+        """Every loss of eq. 13 / S1-S13, each under its own name.
 
         Args:
             inputs (Tensor): (B, 3, H_in, W_in) normalised images.

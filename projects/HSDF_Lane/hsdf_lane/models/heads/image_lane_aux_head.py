@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Auxiliary 2D lane head on the image feature (paper eq. S L_2d), used for training only."""
+"""Auxiliary 2D lane head on the image feature (L_2d, supplement eq. S8), training only."""
 from typing import Dict, Optional, Sequence
 
 import torch.nn.functional as F
@@ -35,15 +35,13 @@ class ImageLaneAuxHead(BaseModule):
         embedding_channels (int): embedding dimension. Defaults to 2 (official).
         channels (Sequence[int]): (narrow, wide) widths, see above. Defaults to (64, 128)
             (official). The head runs at the full ``output_size``, so on a CPU it can cost more
-            than the rest of a small model: in the CPU demo setting (64-channel stride-8
-            feature, 48 x 72 output, batch 4) (32, 64) takes its forward from 0.081 s to
-            0.036 s.
+            than the rest of a small model; narrower widths make it cheaper (measured for the
+            CPU demo in docs/cpu_demo.md).
         upsample_scales (tuple[float, float]): nearest upsampling factors before the first and
             the second residual block. Defaults to (2.0, 2.0), the official head. A scale of 1
             skips that upsampling; a small model whose feature is already near ``output_size``
             uses e.g. (2.0, 1.0) so its second block does not run at 4x the output resolution
-            only to be resized down (in the CPU demo that cut the head's forward from 0.13 s to
-            0.086 s of a 0.25 s model forward).
+            only to be resized down.
         dropout (float): Dropout2d probability in the residual blocks. Defaults to 0.2.
         norm_cfg (dict, optional): norm layer config; None means BN.
         loss_seg (dict, optional): segmentation loss config, called as

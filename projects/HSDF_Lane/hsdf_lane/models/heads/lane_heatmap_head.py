@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Lane existence heatmap predicted from the rendered HSDF feature (paper Sec. LSPE, eq. S12)."""
+"""Lane existence heatmap predicted from the rendered HSDF feature (paper Sec. LSPE, eq. S13)."""
 from typing import Dict, Optional
 
 from mmcv.cnn import ConvModule
@@ -18,7 +18,7 @@ class LaneHeatmapHead(BaseModule):
     BN, ReLU, Conv1x1(``feat_channels`` -> 1, bias), Sigmoid. With ``feat_channels=256`` it has
     2,360,065 parameters at C=1024 and 590,593 at C=256.
 
-    The loss is the CenterNet Gaussian focal loss of eq. S12, by default mmdet's
+    The loss is the CenterNet Gaussian focal loss of eq. S13, by default mmdet's
     ``GaussianFocalLoss`` with alpha=2 (the paper's alpha) and gamma=4 (the paper's beta):
     positives are the cells whose target is exactly 1, negatives all others weighted by
     ``(1 - target)^4``, and the sum is divided by ``max(num_pos, 1)``. The prediction is clamped to
@@ -92,7 +92,7 @@ class LaneHeatmapHead(BaseModule):
         return self.heatmap_conv(self.hidden_conv(bev_feat)).sigmoid()
 
     def loss(self, heatmap: Tensor, target: Tensor) -> Dict[str, Tensor]:
-        """Gaussian focal loss between the predicted and the target heatmap (eq. S12).
+        """Gaussian focal loss between the predicted and the target heatmap (eq. S13).
 
         Args:
             heatmap (Tensor): (B, 1, H, W) predicted probabilities from :meth:`forward`.

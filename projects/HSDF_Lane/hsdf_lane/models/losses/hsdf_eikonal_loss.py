@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""L_eik: the height-directional eikonal regularisation (paper eq. 10 / S10).
+"""L_eik: the height-directional eikonal regularisation (paper eq. 10 / supplement eq. S12).
 
 For adjacent valid samples ``k, k+1`` of a valid GT cell,
 ``g_k = (s_{k+1} - s_k) / (z_{k+1} - z_k)`` and the penalty is ``|g_k - 1|``: only
@@ -7,7 +7,7 @@ For adjacent valid samples ``k, k+1`` of a valid GT cell,
 
 Normalisation (``reduction``):
 
-* ``'cell_mean'`` (paper eq. S10): the sum over pairs divided by the number of valid GT cells.
+* ``'cell_mean'`` (supplement eq. S12): the sum over pairs divided by the number of valid GT cells.
 * ``'pair_mean'`` (official code, OFFICIAL_IMPLEMENTATION.md 2): the mean over valid pairs.
 
 Pairs closer than ``min_dz`` (official 0.01 m) are ignored, which only removes clamped padding

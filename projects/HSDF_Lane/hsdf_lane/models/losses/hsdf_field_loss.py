@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""L_hsdf: Smooth L1 of the predicted HSDF against ``z_k - H_gt`` over valid samples (eq. S8)."""
+"""L_hsdf: Smooth L1 of the predicted HSDF against ``z_k - H_gt`` over valid samples (eq. S10)."""
 from mmdet.models.losses.smooth_l1_loss import smooth_l1_loss
 from torch import Tensor, nn
 

@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""L_render: Smooth L1 between the rendered height map and the GT over valid cells (eq. S7)."""
+"""L_render: Smooth L1 between the rendered height map and the GT over valid cells (eq. S9)."""
 from mmdet.models.losses.smooth_l1_loss import smooth_l1_loss
 from torch import Tensor, nn
 

@@ -14,31 +14,36 @@ ArrayOrTensor = Union[np.ndarray, torch.Tensor]
 _ROW_COORDINATES = ('center', 'top_edge')
 _CLUSTER_ORDERS = ('far_first', 'near_first')
 _OUTPUT_KEYS = ('seg', 'embedding', 'offset', 'height')
+# greedy_row_cluster: chunk sizes in pixels, and the largest pixels x touched-clusters product
+_MIN_CHUNK, _MAX_CHUNK, _PASS_BUDGET = 32, 512, 4096
 
 
 def greedy_row_cluster(embeddings: np.ndarray, rows: np.ndarray, margin: float) -> np.ndarray:
-    """The official greedy sequential embedding clustering, computed one BEV row at a time.
+    """The official greedy sequential embedding clustering, computed a few BEV rows at a time.
 
     The official ``naive_cluster_nd`` visits the lane pixels one by one in raster order (row 0
     first, columns left to right): a pixel joins the nearest existing cluster centre if its
     Euclidean embedding distance is ``< margin`` (that centre's running mean then takes the
     pixel in), else it starts a new cluster. This function returns **the same clusters** without a
-    Python loop over pixels; its loops run over rows and over a few vectorised passes per row:
+    Python loop over pixels; it works on chunks of whole rows (32 to 512 pixels, adapted to how
+    fast the chunks converge and to the number of clusters they touch):
 
-    * the decision of pixel ``i`` of a row is a function ``f_i`` of the centres at the start of
-      the row and of the decisions of the row's earlier pixels ``0..i-1`` (they move centres and
-      create clusters). :func:`_row_decisions` evaluates ``f`` for all pixels of the row at once
-      from a candidate assignment (exclusive prefix sums give every pixel the centres it would
-      see);
-    * starting from the assignment against the row-start centres, ``labels <- f(labels)`` is
+    * the decision of pixel ``i`` is a function ``f_i`` of the centres at the start of the
+      chunk and of the decisions of the chunk's earlier pixels (they move centres and create
+      clusters). :class:`_RowChunk` evaluates ``f`` for all pixels of the chunk at once from a
+      candidate assignment (prefix sums give every pixel the centres it would see);
+    * starting from the assignment against the chunk-start centres, ``labels <- f(labels)`` is
       iterated until it stops changing. A fixed point of ``f`` is the sequential result (by
-      induction over ``i``), and after ``t`` passes the first ``t`` decisions are final, so the
-      iteration ends after at most ``m`` passes for an ``m``-pixel row (in practice 1 to 3; rows
-      where nothing interacts need one).
+      induction over ``i``), and after ``t`` passes the decisions up to the first one that
+      changed are final, so a chunk that needs more than two passes is cut after its last
+      final row and the next chunk starts there.
 
-    The only possible difference from the per-pixel code is floating-point rounding: centres are
-    ``sum / count`` here, an incremental mean there, which could flip a distance that ties with
-    ``margin`` to within ~1e-15.
+    The centres are ``sum / count`` with the sums rounded as a row-by-row evaluation forms them
+    (the sums of the earlier rows accumulated pixel by pixel, plus the prefix sum inside the
+    pixel's row), so the labels are identical, bit for bit, to a row-at-a-time fixed point
+    (``tests/test_models/test_task_modules/test_lane_clustering_equivalence.py``). The only
+    possible difference from the per-pixel code is floating-point rounding: an incremental mean
+    there could flip a distance that ties with ``margin`` to within ~1e-15.
 
     Args:
         embeddings (np.ndarray): (N, D) embeddings of the lane pixels in raster order.
@@ -60,67 +65,139 @@ def greedy_row_cluster(embeddings: np.ndarray, rows: np.ndarray, margin: float) 
     if embeddings.ndim != 2 or rows.shape != (num_pixels, ) or np.any(np.diff(rows) < 0):
         raise ValueError('greedy_row_cluster: rows must be a non-decreasing (N,) array matching '
                          f'(N, D) embeddings, got {rows.shape} and {embeddings.shape}')
-    sums = np.zeros_like(embeddings)
-    counts = np.zeros(num_pixels, dtype=np.float64)
-    num_clusters = 0
-    starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
-    ends = np.r_[starts[1:], num_pixels]
-    for start, end in zip(starts, ends):
-        row_emb = embeddings[start:end]
-        base_sums, base_counts = sums[:num_clusters], counts[:num_clusters]
-        row_labels = _row_decisions(row_emb, None, base_sums, base_counts, margin)
-        for _ in range(end - start):
-            updated = _row_decisions(row_emb, row_labels, base_sums, base_counts, margin)
-            if np.array_equal(updated, row_labels):
-                break
-            row_labels = updated
-        np.add.at(sums, row_labels, row_emb)
-        np.add.at(counts, row_labels, 1.0)
-        num_clusters = max(num_clusters, int(row_labels.max()) + 1)
-        labels[start:end] = row_labels
+    clusters = _Clusters(embeddings.shape)
+    bounds = np.r_[np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]]), num_pixels]
+    first_row, chunk_size = 0, _MIN_CHUNK
+    while first_row < bounds.size - 1:
+        last_row = max(first_row + 1,
+                       int(np.searchsorted(bounds, bounds[first_row] + chunk_size, 'right')) - 1)
+        start, end = int(bounds[first_row]), int(bounds[last_row])
+        chunk_labels, passes = _RowChunk(embeddings[start:end], rows[start:end],
+                                         clusters).solve(margin)
+        end = start + chunk_labels.size
+        touched = clusters.commit(embeddings[start:end], chunk_labels)
+        labels[start:end] = chunk_labels
+        first_row = int(np.searchsorted(bounds, end))
+        if passes == 1:
+            chunk_size = min(2 * chunk_size, _MAX_CHUNK)
+        elif passes > 2:
+            chunk_size = max(chunk_size // 2, _MIN_CHUNK)
+        # a pass costs ~ pixels x touched clusters: keep that product bounded
+        chunk_size = max(_MIN_CHUNK, min(chunk_size, _PASS_BUDGET // touched))
     return labels
 
 
-def _row_decisions(row_emb: np.ndarray, candidate: Optional[np.ndarray], base_sums: np.ndarray,
-                   base_counts: np.ndarray, margin: float) -> np.ndarray:
-    """Every pixel's sequential decision, given candidate decisions of the earlier pixels.
+class _Clusters:
+    """Embedding sums, member counts and centres of the clusters made so far.
 
     Args:
-        row_emb (np.ndarray): (m, D) embeddings of the row's pixels in column order.
-        candidate (np.ndarray, optional): (m,) candidate cluster ids of the row's pixels; None
-            means "no earlier pixel of the row changes anything" (the row-start centres only).
-        base_sums (np.ndarray): (K, D) embedding sums of the clusters before the row.
-        base_counts (np.ndarray): (K,) member counts of the clusters before the row.
-        margin (float): distance threshold.
-
-    Returns:
-        np.ndarray: (m,) int64 cluster id pixel ``i`` picks when the pixels before it decided as
-        in ``candidate``; new clusters are numbered ``K, K + 1, ...`` in creation order.
+        shape (tuple): (N, D) of the embeddings (at most N clusters).
     """
-    size = row_emb.shape[0]
-    num_old = base_counts.shape[0]
-    sums = np.zeros((size, num_old + size, row_emb.shape[1]))
-    counts = np.zeros((size, num_old + size))
-    sums[:, :num_old] = base_sums
-    counts[:, :num_old] = base_counts
-    created_before = np.zeros(size, dtype=np.int64)
-    if candidate is not None:
-        onehot = np.zeros((size, num_old + size))
-        onehot[np.arange(size), candidate] = 1.0
-        counts[1:] += np.cumsum(onehot, axis=0)[:-1]
-        sums[1:] += np.cumsum(onehot[:, :, None] * row_emb[:, None, :], axis=0)[:-1]
-        first_seen = np.zeros(size, dtype=bool)
-        first_seen[np.unique(candidate, return_index=True)[1]] = True
-        created = first_seen & (candidate >= num_old)
+
+    def __init__(self, shape: Tuple[int, int]) -> None:
+        self.sums = np.zeros(shape)
+        self.counts = np.zeros(shape[0])
+        self.centres = np.zeros(shape)
+        self.num = 0
+
+    def commit(self, embeddings: np.ndarray, labels: np.ndarray) -> int:
+        """Add (P, D) pixels with final (P,) labels; returns the number of clusters touched."""
+        np.add.at(self.sums, labels, embeddings)  # pixel by pixel, in order
+        np.add.at(self.counts, labels, 1.0)
+        touched = np.unique(labels)
+        self.centres[touched] = self.sums[touched] / self.counts[touched, None]
+        self.num = max(self.num, int(touched[-1]) + 1)
+        return touched.size
+
+
+class _RowChunk:
+    """Whole BEV rows of lane pixels clustered against the clusters made before them.
+
+    Args:
+        embeddings (np.ndarray): (P, D) embeddings of the chunk's pixels, in visiting order.
+        rows (np.ndarray): (P,) their non-decreasing row keys.
+        clusters (_Clusters): the clusters of the pixels before the chunk.
+    """
+
+    def __init__(self, embeddings: np.ndarray, rows: np.ndarray, clusters: _Clusters) -> None:
+        self.emb, self.clusters, self.num_old = embeddings, clusters, clusters.num
+        # (P, K) distances to the chunk-start centres (those of the untouched clusters stay)
+        self.base_dist = np.linalg.norm(
+            embeddings[:, None, :] - clusters.centres[None, :self.num_old], axis=2)
+        new_row = np.r_[True, rows[1:] != rows[:-1]]
+        self.row_starts = np.flatnonzero(new_row)
+        self.row_id = np.cumsum(new_row) - 1
+        self.row_start = self.row_starts[self.row_id]  # (P,) chunk index of the row's start
+        self.column = np.arange(embeddings.shape[0]) - self.row_start
+        self.padded_shape = (self.row_starts.size, int(self.column.max()) + 1)
+
+    def solve(self, margin: float) -> Tuple[np.ndarray, int]:
+        """Fixed-point iteration -> ((P',) final labels of the first P' <= P pixels, passes)."""
+        candidate = self.decisions(None, margin)
+        for passes in range(1, self.emb.shape[0] + 1):
+            updated = self.decisions(candidate, margin)
+            changed = np.flatnonzero(updated != candidate)
+            if changed.size == 0:
+                return candidate, passes
+            candidate = updated
+            if passes >= 2:  # updated[:changed[0] + 1] is final: cut at the last row start
+                cut = self.row_starts[np.searchsorted(self.row_starts, changed[0] + 1,
+                                                      'right') - 1]
+                if cut > 0:
+                    return candidate[:cut], passes
+        return candidate, self.emb.shape[0]
+
+    def decisions(self, candidate: Optional[np.ndarray], margin: float) -> np.ndarray:
+        """``f(candidate)``: (P,) decision of every pixel given the earlier pixels' candidate
+        decisions (None: the chunk-start centres only); new clusters are numbered ``K, K + 1,
+        ...`` in creation order."""
+        size = self.emb.shape[0]
+        if candidate is None:
+            dist, ids = self.base_dist, np.arange(self.num_old)
+        else:
+            dist, ids, created = self._distances(candidate)
+        if dist.shape[1]:
+            nearest = dist.argmin(axis=1)  # first minimum: the lowest cluster id on ties
+            joined = dist[np.arange(size), nearest] < margin
+            nearest = ids[nearest]
+        else:
+            nearest = np.zeros(size, dtype=np.int64)
+            joined = np.zeros(size, dtype=bool)
+        if candidate is None:
+            created = ~joined
+        created_before = np.zeros(size, dtype=np.int64)
         created_before[1:] = np.cumsum(created)[:-1]
-    exists = counts > 0
-    centres = sums / np.maximum(counts, 1.0)[:, :, None]
-    dist = np.where(exists, np.linalg.norm(row_emb[:, None, :] - centres, axis=2), np.inf)
-    nearest = dist.argmin(axis=1)
-    joined = dist[np.arange(size), nearest] < margin
-    if candidate is None:
-        created_before[1:] = np.cumsum(~joined)[:-1]
-    return np.where(joined, nearest, num_old + created_before)
+        return np.where(joined, nearest, self.num_old + created_before)
+
+    def _distances(self, candidate: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(P, K + T_new) distances to every existing centre as each pixel sees it, the
+        cluster id of every column and the (P,) mask of the pixels that create a cluster."""
+        clusters, num_old = self.clusters, self.num_old
+        touched, first, inverse = np.unique(candidate, return_index=True, return_inverse=True)
+        old, old_ids = touched < num_old, touched[touched < num_old]
+        base_sums = np.zeros((touched.size, self.emb.shape[1]))
+        base_counts = np.zeros(touched.size)
+        base_sums[old], base_counts[old] = clusters.sums[old_ids], clusters.counts[old_ids]
+        member = inverse[:, None] == np.arange(touched.size)  # (P, T)
+        added = np.where(member[:, :, None], self.emb[:, None, :], 0.0)  # (P, T, D)
+        # sums at each row start, accumulated pixel by pixel (as _Clusters.commit does) ...
+        running = np.cumsum(np.concatenate([base_sums[None], added]), axis=0)
+        # ... plus the exclusive prefix sum inside the pixel's row
+        padded = np.zeros(self.padded_shape + added.shape[1:])
+        padded[self.row_id, self.column] = added
+        within = np.zeros_like(padded)
+        within[:, 1:] = np.cumsum(padded, axis=1)[:, :-1]
+        sums = running[self.row_start] + within[self.row_id, self.column]
+        counts = np.cumsum(np.concatenate([base_counts[None], member]), axis=0)[:-1]
+        centres = sums / np.maximum(counts, 1.0)[:, :, None]
+        touched_dist = np.where(counts > 0,
+                                np.linalg.norm(self.emb[:, None, :] - centres, axis=2), np.inf)
+        dist = self.base_dist.copy()
+        dist[:, old_ids] = touched_dist[:, old]
+        dist = np.concatenate([dist, touched_dist[:, ~old]], axis=1)
+        created = np.zeros(candidate.shape, dtype=bool)
+        created[first[~old]] = True
+        return dist, np.r_[np.arange(num_old), touched[~old]], created
 
 
 @TASK_UTILS.register_module()
@@ -159,9 +236,8 @@ class LanePostProcessor:
         cluster_order (str): ``'far_first'`` (official) or ``'near_first'``. The greedy
             clustering seeds its cluster centres with the first rows it visits; near rows are
             the sharpest part of a BEV prediction, so seeding there keeps far, blurred pixels
-            from founding or dragging the centres. On the CPU demo's lr 2e-3 checkpoint (margin
-            6.5) near-first raised F1 from 0.742 to 0.799 on 100 training frames and from 0.635
-            to 0.670 on the synthetic validation split. Defaults to ``'far_first'``.
+            from founding or dragging the centres (its effect on the CPU demo:
+            docs/cpu_demo.md). Defaults to ``'far_first'``.
         default_label (int): category id given to every lane. Defaults to 1 (OpenLane
             white-dash).
     """
