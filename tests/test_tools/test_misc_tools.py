@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from mmengine.registry import init_default_scope
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 for _sub in ('tests/test_apis', 'tools/misc', 'tools/analysis_tools', 'tools/benchmarks'):
@@ -25,6 +26,7 @@ from lane_api_fixtures import synthetic_frame, write_tiny_config  # noqa: E402
 from projects.HSDF_Lane.hsdf_lane.registry import MODELS  # noqa: E402
 from projects.HSDF_Lane.hsdf_lane.testing import get_model_cfg  # noqa: E402
 
+init_default_scope('mmdet3d')
 DEMO_CONFIG = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 
 
