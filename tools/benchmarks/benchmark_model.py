@@ -7,16 +7,21 @@ BEV lane head and post-processing, and the multiply-accumulates counted by mmeng
 complexity analysis (``FlopAnalyzer``, one fused multiply-add = one "flop", the convention of
 the paper's Table S-eff), with and without the 2D auxiliary head.
 
-Reference (OFFICIAL_IMPLEMENTATION.md 1.15, quoted, not measured here): the official base
+Reference (docs/paper_vs_official.md "Architecture size", quoted, not measured here): the official base
 model needs 269.55 G MACs per image with its 2D head (backbone 31.9 G, transformer 109.6 G,
 lane head 37.4 G, HSDF MLP 37.4 G, heatmap head 22.7 G, 2D head 20.4 G, BEV smoothing 10.2 G)
 and takes a median 7.4 s per image on 2 CPU cores.
 
+On a GPU (``--device cuda``) every stage boundary synchronises the device, and ``--fp16``
+runs ``predict`` under ``torch.autocast(float16)``; ``tools/benchmarks/gpu_check.sh`` uses the
+paper's protocol, ``--warmup 100 --repeats 500``.
+
 Usage:
     python tools/benchmarks/benchmark_model.py [--models base fpn] [--repeats 3] [--threads 2]
-        [--official]
+        [--official] [--device cpu|cuda] [--warmup 1] [--fp16]
 """
 import argparse
+import contextlib
 import statistics
 import time
 from collections import defaultdict
@@ -39,8 +44,9 @@ STAGES = dict(backbone='backbone', neck='backbone', view_transform='view transfo
 class StageTimer:
     """Accumulates wall time per stage with forward hooks on the detector's children."""
 
-    def __init__(self, model: nn.Module) -> None:
+    def __init__(self, model: nn.Module, sync: bool = False) -> None:
         self.times: Dict[str, float] = defaultdict(float)
+        self._sync = torch.cuda.synchronize if sync else (lambda: None)
         self._start: Dict[str, float] = {}
         for name, child in model.named_children():
             if name in STAGES:
@@ -59,11 +65,13 @@ class StageTimer:
 
     def _pre_hook(self, name):
         def hook(module, args):
+            self._sync()
             self._start[name] = time.perf_counter()
         return hook
 
     def _post_hook(self, name):
         def hook(module, args, output):
+            self._sync()
             self.times[STAGES[name]] += time.perf_counter() - self._start[name]
         return hook
 
@@ -91,27 +99,40 @@ def count_macs(model: nn.Module, images: torch.Tensor, samples, with_aux: bool):
                               for name, _ in model.named_children()}
 
 
-def benchmark(name: str, repeats: int, official: bool) -> None:
+def benchmark(name: str, repeats: int, official: bool, device: str = 'cpu', warmup: int = 1,
+              fp16: bool = False) -> None:
     cfg = get_model_cfg(MODEL_BASES[name], official=official)
-    model = MODELS.build(cfg).eval()
+    model = MODELS.build(cfg).eval().to(device)
     images, samples = create_lane_inputs(cfg.bev_grid, cfg.input_size, batch_size=1)
-    timer = StageTimer(model)
+    images = images.to(device)
+    cuda = torch.device(device).type == 'cuda'
+    timer = StageTimer(model, sync=cuda)
     totals: List[float] = []
     stage_runs: List[Dict[str, float]] = []
+    autocast = (torch.autocast(device_type=torch.device(device).type, dtype=torch.float16)
+                if fp16 else contextlib.nullcontext())
     with torch.no_grad():
-        model.predict(images, [s.clone() for s in samples])  # warm-up
-        for _ in range(repeats):
-            timer.times.clear()
-            start = time.perf_counter()
-            model.predict(images, [s.clone() for s in samples])
-            totals.append(time.perf_counter() - start)
-            stage_runs.append(dict(timer.times))
+        with autocast:
+            for _ in range(warmup):
+                model.predict(images, [s.clone() for s in samples])
+            for _ in range(repeats):
+                timer.times.clear()
+                if cuda:
+                    torch.cuda.synchronize()
+                start = time.perf_counter()
+                model.predict(images, [s.clone() for s in samples])
+                totals.append(time.perf_counter() - start)
+                stage_runs.append(dict(timer.times))
         macs_aux, per_module = count_macs(model, images, samples, with_aux=True)
         macs_predict, _ = count_macs(model, images, samples, with_aux=False)
     switches = 'official switches' if official else 'paper switches'
+    where = (f'{torch.cuda.get_device_name(device)}, {"fp16 autocast" if fp16 else "fp32"}'
+             if cuda else f'{torch.get_num_threads()} threads')
     print(f'\n== {name} ({MODEL_BASES[name]}, {switches}), 1 x 3 x {cfg.input_size[0]} x '
-          f'{cfg.input_size[1]}, {torch.get_num_threads()} threads')
-    print(f'predict latency: median {statistics.median(totals):.2f} s over {repeats} runs')
+          f'{cfg.input_size[1]}, {where}')
+    median = statistics.median(totals)
+    print(f'predict latency: median {median:.3f} s ({1 / median:.2f} FPS) over {repeats} runs '
+          f'after {warmup} warm-up')
     for stage in ['backbone', 'view transform', 'heatmap + LSPE', 'transformer', 'lane head',
                   'post-processing']:
         median = statistics.median(run.get(stage, 0.0) for run in stage_runs)
@@ -130,11 +151,14 @@ def main() -> None:
     parser.add_argument('--threads', type=int, default=2)
     parser.add_argument('--official', action='store_true',
                         help='apply the official-code switches (as the reference numbers)')
+    parser.add_argument('--device', default='cpu', help='cpu or cuda[:N]')
+    parser.add_argument('--warmup', type=int, default=1, help='untimed runs first')
+    parser.add_argument('--fp16', action='store_true', help='predict under float16 autocast')
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     init_default_scope('mmdet3d')
     for name in args.models:
-        benchmark(name, args.repeats, args.official)
+        benchmark(name, args.repeats, args.official, args.device, args.warmup, args.fp16)
 
 
 if __name__ == '__main__':

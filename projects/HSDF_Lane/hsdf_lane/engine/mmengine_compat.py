@@ -28,6 +28,7 @@ and applies none when the environment variable ``HSDF_LANE_MMENGINE_COMPAT=0`` i
 mmengine 0.11 does not exist yet: when it does, check whether it still needs the fixes and
 move the bound in :func:`needed_fixes`.
 """
+import inspect
 import os
 import os.path as osp
 from typing import Any, Callable, Dict, List, Optional
@@ -51,6 +52,8 @@ COMPAT_ENV = 'HSDF_LANE_MMENGINE_COMPAT'
 #: First mmengine version not known to need the fixes (none released yet).
 MMENGINE_FIXED = '0.11.0'
 _ORIGINAL_INIT_DIST_PYTORCH = dist_utils._init_dist_pytorch
+_DDP_HAS_FORWARD_SYNC_BUFFERS = 'forward_sync_buffers' in inspect.signature(
+    torch.nn.parallel.DistributedDataParallel.__init__).parameters
 
 
 def checkpoint_safe_globals() -> List[Any]:
@@ -114,7 +117,10 @@ class LaneDistributedDataParallel(MMDistributedDataParallel):
 
     ``DistributedDataParallel`` rejects ``device_ids``/``output_device`` for CPU modules, and
     mmengine's Runner always passes ``device_ids``; they are dropped when the module's
-    parameters live on the CPU.
+    parameters live on the CPU. torch >= 2.13 deprecates ``broadcast_buffers`` (a
+    FutureWarning on every rank; the Runner passes ``broadcast_buffers=False``): it is passed on
+    as ``forward_sync_buffers``, which differs only in that the buffers are still broadcast from
+    rank 0 once, when the wrapper is built (they are equal on every rank then anyway).
     """
 
     def __init__(self, module: torch.nn.Module, **kwargs) -> None:
@@ -122,6 +128,9 @@ class LaneDistributedDataParallel(MMDistributedDataParallel):
         if first is None or first.device.type == 'cpu':
             kwargs.pop('device_ids', None)
             kwargs.pop('output_device', None)
+        if 'broadcast_buffers' in kwargs and _DDP_HAS_FORWARD_SYNC_BUFFERS:
+            broadcast = kwargs.pop('broadcast_buffers')
+            kwargs.setdefault('forward_sync_buffers', broadcast)
         super().__init__(module=module, **kwargs)
 
 

@@ -144,7 +144,11 @@ class HeightGuidedTransformer(BaseModule):
                           img_reference_points=img_reference_points,
                           img_spatial_shapes=img_spatial_shapes,
                           img_level_start_index=img_level_start_index)
-        return query.permute(0, 2, 1).reshape(batch_size, self.embed_dims, num_rows, num_cols)
+        # contiguous (B, C, H, W): a permuted view is channels-last, which runs the lane head's
+        # convolutions channels-last and gives their 1 x 1 weights gradients with other strides
+        # than the weights (DDP: "Grad strides do not match bucket view strides")
+        return query.permute(0, 2, 1).reshape(batch_size, self.embed_dims, num_rows,
+                                              num_cols).contiguous()
 
     def reference_points(self, height: Tensor, intrinsic: Tensor, ground2cam: Tensor,
                          input_size: Sequence[int], feat_size: Sequence[int]) -> Tensor:

@@ -130,7 +130,12 @@ class HSDFRenderer(nn.Module):
                              f'with B = {hsdf.shape[0]}, got {tuple(volume.shape)}')
         height, height_raw, weights = self.render_height(hsdf, z, sample_mask, relative_span)
         with torch.autocast(device_type=hsdf.device.type, enabled=False):
-            features_raw = torch.einsum('bnhw,bcnhw->bchw', weights, volume.float())
+            # .contiguous(): for B > 1 einsum returns a channels-last tensor, which would run
+            # every BEV convolution after it channels-last and give their 1 x 1 and depthwise
+            # weights gradients with other strides than the weights (DDP then warns "Grad
+            # strides do not match bucket view strides" and copies them every step). For B = 1
+            # the einsum is already contiguous and this is a no-op.
+            features_raw = torch.einsum('bnhw,bcnhw->bchw', weights, volume.float()).contiguous()
         features = features_raw.to(volume.dtype)
         features = features + self.feature_smooth(features)
         return dict(height=height, height_raw=height_raw, features=features,
