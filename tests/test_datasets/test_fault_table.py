@@ -113,7 +113,8 @@ def test_fault_is_a_clear_error_or_a_counted_skip(tmp_path, clean_root, fault):
     if dataset.num_skipped:
         skip_cell = f'skipped when the dataset is built ({dataset.num_skipped} counted)'
     else:
-        assert len(replaced) == 1 == dataset.num_load_skipped
+        assert len(set(replaced)) == 1  # the broken frame (drawn again, it counts again)
+        assert len(replaced) == dataset.num_load_skipped
         skip_cell = f'replaced when loaded ({dataset.num_load_skipped} counted)'
     ROWS.append(f'| {fault} | {error_cell} | {skip_cell} |')
     if len(ROWS) == len(FAULTS):

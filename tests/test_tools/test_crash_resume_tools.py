@@ -153,7 +153,7 @@ def test_nan_loss_stops_training_naming_the_term_and_files(tmp_path, data_root):
     output = proc.stdout + proc.stderr
     assert proc.returncode != 0
     assert 'FloatingPointError: LaneNumericGuardHook: non-finite values at iteration 1' in output
-    assert re.search(r'loss terms: [^;]*loss_embedding', output), output[-3000:]
+    assert re.search(r'loss terms: [^;]*loss_bev_embedding', output), output[-3000:]
     assert re.search(r'batch files: training/segment-\S+\.jpg', output)
     assert glob.glob(str(work_dir / '*.pth')) == []
 
