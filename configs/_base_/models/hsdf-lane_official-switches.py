@@ -1,4 +1,4 @@
-# The official code's behaviour where it differs from the paper (OFFICIAL_IMPLEMENTATION.md 8),
+# The official code's behaviour where it differs from the paper (docs/paper_vs_official.md),
 # needed to load the released checkpoints and reproduce their numbers. Experiment configs apply
 # it with `model = {{_base_.official_switches}}` (a variable, so it combines with any model base).
 official_switches = dict(

@@ -1,4 +1,4 @@
-# The paper's schedule (supplement "Training Details", OFFICIAL_IMPLEMENTATION.md 7): AdamW
+# The paper's schedule (supplement "Training Details"; docs/paper_vs_official.md "Schedule"): AdamW
 # lr 5e-4, weight decay 1e-2, gradient clipping 35, 1000-iteration linear warmup from ~0, then
 # cosine annealing to 0 over 24 epochs (per iteration here; the official code steps it per epoch).
 # Global batch 32: 8 GPUs x 4 images. With fewer GPUs keep 32 by accumulating gradients, e.g.

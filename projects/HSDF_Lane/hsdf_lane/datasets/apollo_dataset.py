@@ -39,7 +39,7 @@ def read_jsonl_tasks(jsonl_file: str) -> List[Tuple[str, str]]:
 class ApolloLaneDataset(BaseLaneDataset):
     """Apollo-Sim 3D lanes (``Apollo_Sim_3D_Lane_Release``) with the official splits.
 
-    Layout under ``data_root`` (DATA_AND_EVALUATION.md 5)::
+    Layout under ``data_root`` (docs/data_preparation.md "Apollo-Sim")::
 
         images/<folder>/<id>.jpg                         (raw_file, under data_prefix['img'])
         data_splits/{standard,rare_subset,illus_chg}/{train,test}.json   (split_dir)
@@ -47,7 +47,8 @@ class ApolloLaneDataset(BaseLaneDataset):
 
     The split files are the official Gen-LaneNet ones (JSONL, the ``laneline_label.json``
     format), not a re-split: HSDF-Lane's own splitter regenerates ``rare_subset`` with test
-    frames that overlap training (OFFICIAL_IMPLEMENTATION.md 4.6). ``laneLines`` are already in
+    frames that overlap training (docs/paper_vs_official.md "Apollo-Sim splits").
+    ``laneLines`` are already in
     the ground frame (x right, y forward, z up); K is the fixed
     [[2015, 0, 960], [0, 2015, 540], [0, 0, 1]] and ``ground2cam = apollo_ground2cam(cam_height,
     cam_pitch)``. Every lane gets label 1 (``lane_line``); ``file_path`` is ``raw_file``.

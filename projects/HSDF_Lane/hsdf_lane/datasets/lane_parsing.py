@@ -29,7 +29,7 @@ import numpy as np
 from ..structures.camera_frames import (apollo_ground2cam, check_rigid, openlane_ground2cam,
                                         openlane_lane_to_ground)
 
-#: The 14 annotated OpenLane categories (DATA_AND_EVALUATION.md 1.3), id -> name.
+#: The 14 annotated OpenLane categories (docs/data_preparation.md "OpenLane"), id -> name.
 OPENLANE_CATEGORIES = {
     1: 'white-dash',
     2: 'white-solid',
@@ -53,7 +53,7 @@ CURB_MERGE_SOURCE, CURB_MERGE_TARGET = 21, 20
 
 #: Apollo-Sim has one lane-line class; its lanes get this label.
 APOLLO_LANE_CATEGORY = 1
-#: Fixed Apollo-Sim intrinsics of the 1920 x 1080 images (DATA_AND_EVALUATION.md 5).
+#: Fixed Apollo-Sim intrinsics of the 1920 x 1080 images (docs/frames_and_cameras.md "Apollo-Sim").
 APOLLO_INTRINSIC = np.array([[2015., 0., 960.], [0., 2015., 540.], [0., 0., 1.]])
 
 #: Version of the raw-info layout written into info files (``metainfo['info_version']``).

@@ -52,7 +52,7 @@ def scan_openlane_annotations(ann_dir: str, split: str) -> List[str]:
 class OpenLaneDataset(BaseLaneDataset):
     """OpenLane v1 3D lanes in the official folder layout.
 
-    Layout under ``data_root`` (DATA_AND_EVALUATION.md 1.1 and 4)::
+    Layout under ``data_root`` (docs/data_preparation.md "OpenLane")::
 
         images/<split>/<segment>/<ts>.jpg                   (data_prefix['img'])
         <version>/<split>/<segment>/<ts>.json               (version: lane3d_1000 | lane3d_300)

@@ -1,7 +1,7 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """The BEV grid: the one definition of the bird's-eye-view raster every module shares.
 
-Conventions (the OpenLane/HeightLane grid, DATA_AND_EVALUATION.md section 4):
+Conventions (the OpenLane/HeightLane grid, docs/frames_and_cameras.md "The BEV grid"):
 
 * Metric frame of the grid is the *ground frame* used by the OpenLane evaluation: ``x`` right,
   ``y`` forward, ``z`` up, origin on the ground plane straight below the camera.

@@ -45,7 +45,8 @@ def select_target_lanes(lanes: List[np.ndarray], visibility: List[np.ndarray],
 class GenerateBEVLaneTargets(BaseTransform):
     """BEV training targets of the lane head and the heatmap head (vectorised).
 
-    Semantics (OFFICIAL_IMPLEMENTATION.md 4.3, with its bugs fixed):
+    Semantics (the official loader with its bugs fixed; docs/paper_vs_official.md, "Training
+    targets and augmentation"):
 
     * Only points with visibility >= ``visibility_threshold`` are used. Lanes with fewer than two
       such points (the official loader crashes on zero) or whose first-to-last visible point

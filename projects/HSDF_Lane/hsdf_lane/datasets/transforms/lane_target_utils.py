@@ -2,8 +2,8 @@
 """Vectorised NumPy/OpenCV building blocks of the lane training targets (no per-pixel loops).
 
 Used by :class:`GenerateBEVLaneTargets` and :class:`GenerateImageLaneTargets`; the semantics and
-their deviations from the official loader (OFFICIAL_IMPLEMENTATION.md 4.3) are documented on
-each function.
+their deviations from the official loader (docs/paper_vs_official.md, "Training targets and
+augmentation") are documented on each function.
 """
 from typing import List, Sequence, Tuple
 

@@ -14,7 +14,8 @@ from ...structures.camera_frames import scale_intrinsic
 class LaneResize(BaseTransform):
     """Resize the image to a fixed (h, w), without keeping the aspect ratio (official training).
 
-    The intrinsics follow the official convention (OFFICIAL_IMPLEMENTATION.md 4.2): row 0 of K
+    The intrinsics follow the official convention (docs/frames_and_cameras.md, "K of the network
+    input"): row 0 of K
     is multiplied by ``w / W`` and row 1 by ``h / H`` (``u' = s * u``, what the released models
     were trained with). The original K is kept as ``ori_intrinsic`` (the 2D targets project with
     it). Extrinsics are unchanged.

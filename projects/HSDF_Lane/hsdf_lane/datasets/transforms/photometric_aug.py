@@ -57,7 +57,7 @@ def shift_hue(img: np.ndarray, shift: float) -> np.ndarray:
 
 @TRANSFORMS.register_module()
 class LanePhotoMetricAug(BaseTransform):
-    """Photometric augmentation of the official training (OFFICIAL_IMPLEMENTATION.md 4.5).
+    """Photometric augmentation of the official training (docs/paper_vs_official.md).
 
     Applied in this order, each with its own probability (no geometry changes, so K and the
     extrinsics stay valid):

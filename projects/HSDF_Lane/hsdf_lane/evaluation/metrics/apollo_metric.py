@@ -16,7 +16,7 @@ from .sample_fields import (as_sample_dict, gt_lanes, lane_points, lane_vector, 
 
 @METRICS.register_module()
 class ApolloLaneMetric(BaseMetric):
-    """Apollo-Sim 3D-lane metric (Gen-LaneNet, DATA_AND_EVALUATION 2.6).
+    """Apollo-Sim 3D-lane metric (Gen-LaneNet, docs/evaluation.md "Apollo-Sim").
 
     Each frame is scored at every lane-probability threshold (a predicted lane counts if its
     score is > the threshold); rank 0 sums the counts per threshold, computes AP over the

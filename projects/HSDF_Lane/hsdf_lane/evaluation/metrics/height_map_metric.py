@@ -17,7 +17,7 @@ from .sample_fields import (as_sample_dict, count_unseen_frames, sample_field, s
 
 @METRICS.register_module()
 class HeightMapMetric(BaseMetric):
-    """Height-map errors over valid GT cells, pooled over all frames (DATA_AND_EVALUATION 4).
+    """Height-map errors over valid GT cells, pooled over all frames (docs/evaluation.md).
 
     Reports ``MAE`` and ``RMSE`` (metres), ``acc_<t>`` (fraction of cells with |error| < t)
     and ``cells`` for the whole grid, and the same under ``close/`` (cells whose forward

@@ -15,7 +15,7 @@ _TARGET_KEYS = ('seg', 'instance', 'offset')
 
 @MODELS.register_module()
 class BEVLaneHead(BaseModule):
-    """The official ``LaneHeadResidual_Instance_with_offset_z`` (OFFICIAL_IMPLEMENTATION.md 1.10).
+    """The official ``LaneHeadResidual_Instance_with_offset_z`` (docs/paper_vs_official.md "Heads").
 
     Architecture, for a (B, C, H, W) BEV feature:
 

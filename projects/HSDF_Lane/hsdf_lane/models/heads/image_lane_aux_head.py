@@ -15,7 +15,7 @@ _TARGET_KEYS = ('seg', 'instance')
 
 @MODELS.register_module()
 class ImageLaneAuxHead(BaseModule):
-    """The official ``LaneHeadResidual_Instance`` (OFFICIAL_IMPLEMENTATION.md 1.11).
+    """The official ``LaneHeadResidual_Instance`` (docs/paper_vs_official.md "Heads").
 
     Architecture, for a (B, C, h, w) image feature: nearest x2 upsample, residual block
     C -> 64 -> 128 (1x1 shortcut), nearest x2 upsample, residual block 128 -> 64 -> 32 (1x1

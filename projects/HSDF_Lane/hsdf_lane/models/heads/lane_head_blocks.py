@@ -1,7 +1,7 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """Building blocks shared by :class:`BEVLaneHead` and :class:`ImageLaneAuxHead`.
 
-Both heads of the BEV-LaneDet lineage (OFFICIAL_IMPLEMENTATION.md 1.10 and 1.11) are made of
+Both heads of the BEV-LaneDet lineage (docs/paper_vs_official.md "Heads") are made of
 
 * residual blocks ``ReLU(body(x) + shortcut(x))`` with
   ``body = Conv3x3(in -> mid) - BN - ReLU - Dropout2d - Conv3x3(mid -> out) - BN`` (no conv

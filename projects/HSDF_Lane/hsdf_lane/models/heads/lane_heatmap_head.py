@@ -14,7 +14,7 @@ from ..layers._gradient_scale import scale_gradient
 class LaneHeatmapHead(BaseModule):
     """Lightweight CNN that predicts the lane heatmap ``M`` in [0, 1] from the HSDF feature.
 
-    Architecture (OFFICIAL_IMPLEMENTATION.md 1.8): Conv3x3(C -> ``feat_channels``, no bias),
+    Architecture (docs/paper_vs_official.md "Heads"): Conv3x3(C -> ``feat_channels``, no bias),
     BN, ReLU, Conv1x1(``feat_channels`` -> 1, bias), Sigmoid. With ``feat_channels=256`` it has
     2,360,065 parameters at C=1024 and 590,593 at C=256.
 

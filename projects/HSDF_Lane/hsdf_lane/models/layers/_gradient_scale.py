@@ -2,7 +2,7 @@
 """Gradient scaling: identity in the forward pass, gradient times a factor in the backward pass.
 
 The official HSDF-Lane code feeds the rendered HSDF feature into the lane heatmap head through
-such a scale of 0.2 (OFFICIAL_IMPLEMENTATION.md 1.8), so the heatmap loss reaches the HSDF MLP
+such a scale of 0.2 (docs/paper_vs_official.md "Heads"), so the heatmap loss reaches the HSDF MLP
 and the backbone at one fifth of its strength. The paper does not mention it (factor 1.0).
 """
 from typing import Any, Optional, Tuple

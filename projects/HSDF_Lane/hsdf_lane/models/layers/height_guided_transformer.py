@@ -1,7 +1,7 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """Height-guided deformable transformer: learned BEV queries read the image where the predicted
-road height says each BEV cell is (HeightLane's spatial transform, OFFICIAL_IMPLEMENTATION.md
-1.9 / 1.13)."""
+road height says each BEV cell is (HeightLane's spatial transform,
+docs/paper_vs_official.md "Transformer and LSPE")."""
 from typing import List, Mapping, Optional, Sequence, Tuple, Union
 
 import torch

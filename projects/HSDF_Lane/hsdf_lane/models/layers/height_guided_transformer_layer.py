@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""One layer of the height-guided deformable transformer (OFFICIAL_IMPLEMENTATION.md 1.9)."""
+"""One layer of the height-guided deformable transformer (docs/paper_vs_official.md)."""
 from typing import Optional
 
 from mmcv.cnn.bricks.transformer import FFN

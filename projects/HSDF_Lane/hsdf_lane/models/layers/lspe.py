@@ -27,7 +27,8 @@ class LSPE(BaseModule):
 
     Two geometric encodings ``p_geo`` are available (``geo_encoding``):
 
-    * ``'learned'`` (the official code, OFFICIAL_IMPLEMENTATION.md 1.8): two learned tables,
+    * ``'learned'`` (the official code, docs/paper_vs_official.md "Transformer and LSPE"): two
+      learned tables,
       ``column_embedding`` with W rows and ``row_embedding`` with H rows, each C/2 wide and
       initialised U[0, 1). Channel ``[:C/2]`` of a cell is its column's entry and ``[C/2:]`` its
       row's entry. The height map is **not** read. (Official names: ``row_embed`` (48 entries)

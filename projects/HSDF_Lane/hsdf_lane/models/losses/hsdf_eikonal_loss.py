@@ -8,7 +8,7 @@ For adjacent valid samples ``k, k+1`` of a valid GT cell,
 Normalisation (``reduction``):
 
 * ``'cell_mean'`` (supplement eq. S12): the sum over pairs divided by the number of valid GT cells.
-* ``'pair_mean'`` (official code, OFFICIAL_IMPLEMENTATION.md 2): the mean over valid pairs.
+* ``'pair_mean'`` (official code, docs/paper_vs_official.md): the mean over valid pairs.
 
 Pairs closer than ``min_dz`` (official 0.01 m) are ignored, which only removes clamped padding
 pairs of the fixed-spacing placement.

@@ -1,5 +1,6 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""BEV lane maps -> 3D lane polylines in the ground frame (OFFICIAL_IMPLEMENTATION.md 3)."""
+"""BEV lane maps -> 3D lane polylines in the ground frame: the official post-processing
+(docs/paper_vs_official.md, "Post-processing")."""
 from typing import List, Mapping, Optional, Tuple, Union
 
 import numpy as np
@@ -204,7 +205,7 @@ class _RowChunk:
 class LanePostProcessor:
     """Cluster the BEV lane pixels and lift every cluster to a 3D polyline.
 
-    Steps (OFFICIAL_IMPLEMENTATION.md 3), for one sample:
+    Steps (docs/paper_vs_official.md "Post-processing"), for one sample:
 
     1. lane pixels: segmentation logit ``>= seg_threshold`` (on the logit, no sigmoid);
     2. clustering of their embeddings with :func:`greedy_row_cluster` (``embedding_margin``),

@@ -10,7 +10,8 @@ Two pixel conventions are supported (``convention``):
   centre at ``u = i``) maps to the feature map of stride ``s`` as ``u_f = (u + 0.5) / s - 0.5``.
   The normalised location is ``(u_f + 0.5) / W_f`` in [0, 1], the ``align_corners=False``
   convention of ``F.grid_sample`` and of mmcv's deformable attention.
-* ``'official'`` (released checkpoints, OFFICIAL_IMPLEMENTATION.md 1.5 / 1.9): ``K`` is scaled by
+* ``'official'`` (released checkpoints, docs/frames_and_cameras.md "Pixel conventions"): ``K``
+  is scaled by
   ``W_f / W_in`` and ``H_f / H_in`` and the location normalised as ``u / (W_f - 1)``, the
   ``align_corners=True`` convention. It differs from ``'paper'`` by up to half a feature pixel.
 """

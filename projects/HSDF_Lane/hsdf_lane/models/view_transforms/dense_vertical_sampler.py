@@ -9,7 +9,7 @@ For every BEV cell at forward distance ``x`` the vertical search range is
 Two placements of the samples (``placement``):
 
 * ``'uniform'`` (paper eq. 3): ``z_k = z_min + k / (N - 1) * (z_max - z_min)``, ``k < N(x)``.
-* ``'fixed_spacing'`` (official code, OFFICIAL_IMPLEMENTATION.md 1.4, needed by released
+* ``'fixed_spacing'`` (official code, docs/paper_vs_official.md, needed by released
   checkpoints): ``z_k = min(z_min + k * delta_z, z_max)``; a slot is padding when
   ``z_min + k * delta_z > z_max + 1e-4``, except slots 0 and 1. With the paper's grid this leaves
   64,608 of 124,800 slots valid and slot 12 padding everywhere.

@@ -5,7 +5,7 @@
 distance ``s = z - H(x, y)`` (metres, positive above the road) for every valid sample.
 
 * ``compress``: Linear(C -> 256) + LayerNorm + ReLU (base model); ``compress_channels=None``
-  feeds the raw features (the FPN variant, OFFICIAL_IMPLEMENTATION.md 1.6).
+  feeds the raw features (the FPN variant, docs/paper_vs_official.md "Transformer and LSPE").
 * ``gamma``: NeRF Fourier encoding of the normalised coordinates with the raw coordinates kept:
   ``[c, sin(pi 2^0 c), cos(pi 2^0 c), ..., sin(pi 2^(L-1) c), cos(pi 2^(L-1) c)]`` where each
   ``sin``/``cos`` block covers the 3 coordinates: ``3 + 6 L`` dims (39 for L = 6).
