@@ -7,8 +7,8 @@ BEV lane head and post-processing, and the multiply-accumulates counted by mmeng
 complexity analysis (``FlopAnalyzer``, one fused multiply-add = one "flop", the convention of
 the paper's Table S-eff), with and without the 2D auxiliary head.
 
-Reference (docs/paper_vs_official.md "Architecture size", quoted, not measured here): the official base
-model needs 269.55 G MACs per image with its 2D head (backbone 31.9 G, transformer 109.6 G,
+Reference (docs/paper_vs_official.md "Architecture size"; quoted, not measured here): the
+official base model needs 269.55 G MACs per image with its 2D head (backbone 31.9 G, transformer 109.6 G,
 lane head 37.4 G, HSDF MLP 37.4 G, heatmap head 22.7 G, 2D head 20.4 G, BEV smoothing 10.2 G)
 and takes a median 7.4 s per image on 2 CPU cores.
 
