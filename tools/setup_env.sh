@@ -126,6 +126,8 @@ step "headless OpenCV as the live cv2"
 
 step "test tools"
 "${PIPC[@]}" -r "${REPO_ROOT}/requirements/tests.txt"
+# onnx + onnxruntime (about 37 MB of wheels) so the ONNX export test runs instead of skipping
+"${PIPC[@]}" -r "${REPO_ROOT}/requirements/deploy.txt"
 
 step "the HSDF-Lane plugin (editable)"
 # compat mode: a plain path entry in a .pth file. The default (strict finder) mode installs an
