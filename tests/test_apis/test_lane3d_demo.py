@@ -37,10 +37,12 @@ def test_demo_with_openlane_json_is_scored_by_the_cli(setup, tmp_path):
     assert len(content['lane_lines']) == len(result['sample'].pred_lanes_3d.points)
     # the GT of the annotation JSON is attached (and drawn)
     assert len(result['sample'].gt_lanes_3d.points) > 0
-    scores = tmp_path / 'scores.json'
+    scores, frame_list = tmp_path / 'scores.json', tmp_path / 'list.txt'
+    frame_list.write_text(setup['file_path'] + '\n')
     proc = subprocess.run([
         sys.executable, 'tools/eval_openlane.py', '--gt-dir', setup['gt_dir'], '--pred-dir',
-        str(out_dir / 'predictions'), '--no-progress', '--out', str(scores)
+        str(out_dir / 'predictions'), '--test-list', str(frame_list), '--no-progress', '--out',
+        str(scores)
     ], cwd=REPO_ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     with open(scores) as handle:

@@ -28,17 +28,21 @@ import torch  # noqa: E402
 from torch import nn  # noqa: E402
 
 
+def _is_torch_layer(module: nn.Module) -> bool:
+    """A built-in torch layer (``torch.nn.modules``) or a subclass of one (e.g. mmcv's
+    ``Linear`` wrapper), other than ``nn.Module`` itself and ``nn.Embedding``."""
+    if isinstance(module, nn.Embedding):
+        return False
+    return any(cls is not nn.Module and cls.__module__.startswith('torch.nn.modules')
+               for cls in type(module).__mro__)
+
+
 def thop_style_parameters(module: nn.Module) -> int:
-    """Parameters that ``thop.profile`` counts: those held directly by built-in torch layers
-    (``torch.nn.modules``), except ``nn.Embedding``; bare ``nn.Parameter`` of custom modules
-    (e.g. the LSPE vector, the renderer's tau) are not counted."""
-    count = 0
-    for child in module.modules():
-        if isinstance(child, nn.Embedding) or \
-                not type(child).__module__.startswith('torch.nn.modules'):
-            continue
-        count += sum(p.numel() for p in child.parameters(recurse=False))
-    return count
+    """Parameters that ``thop.profile`` counts on the official models: those held directly by
+    torch layers (:func:`_is_torch_layer`); ``nn.Embedding`` tables and bare ``nn.Parameter``
+    of custom modules (e.g. the LSPE vector, the renderer's tau) are not counted."""
+    return sum(p.numel() for child in module.modules() if _is_torch_layer(child)
+               for p in child.parameters(recurse=False))
 
 
 def parameter_counts(model: nn.Module) -> Dict[str, int]:
