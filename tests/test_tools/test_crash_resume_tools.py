@@ -199,8 +199,7 @@ def test_two_process_evaluation_equals_one_process_on_an_odd_set(tmp_path, data_
     _run(['bash', 'tools/dist_test.sh', CONFIG, checkpoint, '2', '--work-dir',
           str(tmp_path / 'two'), *options], PORT=str(_free_port()), PYTHON=sys.executable)
     one, two = _metrics(tmp_path / 'one'), _metrics(tmp_path / 'two')
-    assert one['height_map/cells'] == two['height_map/cells']
-    assert one['openlane/gt_count'] == two['openlane/gt_count'] > 0
+    assert one['height_map/cells'] == two['height_map/cells'] > 0  # no frame lost or doubled
     for key in one:
         if key.startswith(('openlane/', 'height_map/')):
             assert two[key] == pytest.approx(one[key], abs=1e-6, nan_ok=True), key
