@@ -36,6 +36,9 @@ def data_roots(tmp_path_factory):
     for name in ('intersection', ):  # the synthetic roads have none: an empty list
         open(osp.join(root, 'lane3d_1000', 'test', f'1000_{name}.txt'), 'w').close()
     shutil.copytree(osp.join(root, 'lane3d_1000'), osp.join(root, 'lane3d_300'))
+    for pseudo in ('lane_derived', 'lidar_lane'):  # the weak-supervision configs' height maps
+        shutil.copytree(osp.join(root, 'heightmap_training'),
+                        osp.join(root, 'pseudo_height_maps', pseudo, 'heightmap_training'))
     for path in glob.glob(osp.join(root, 'lane3d_300', 'test', '1000_*.txt')):
         os.rename(path, path.replace('1000_', ''))
     apollo = str(tmp_path_factory.mktemp('apollo'))

@@ -144,8 +144,9 @@ def row_config(args: argparse.Namespace, switches: Config, overrides: list,
         cfg.val_dataloader.dataset.indices = args.num_val_frames
     if args.epochs:
         set_epochs(cfg, args.epochs)
-    # the final evaluation is run explicitly after training
+    # no validation inside the training loop: the final evaluation is run explicitly after it
     cfg.train_cfg.val_interval = cfg.train_cfg.max_epochs + 1
+    cfg.train_cfg.val_begin = cfg.train_cfg.max_epochs + 1
     for override in overrides:
         model = override(cfg) if callable(override) else switches[override].to_dict()
         cfg.merge_from_dict(dict(model=model))
