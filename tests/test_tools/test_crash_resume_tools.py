@@ -199,7 +199,10 @@ def test_two_process_evaluation_equals_one_process_on_an_odd_set(tmp_path, data_
     _run(['bash', 'tools/dist_test.sh', CONFIG, checkpoint, '2', '--work-dir',
           str(tmp_path / 'two'), *options], PORT=str(_free_port()), PYTHON=sys.executable)
     one, two = _metrics(tmp_path / 'one'), _metrics(tmp_path / 'two')
-    assert one['height_map/cells'] == two['height_map/cells'] > 0  # no frame lost or doubled
-    for key in one:
-        if key.startswith(('openlane/', 'height_map/')):
+    keys = [key for key in one if key.startswith(('openlane/', 'height_map/'))]
+    assert 'openlane/F1' in keys and 'height_map/MAE' in keys and two.keys() == one.keys()
+    for key in keys:  # sums pooled over frames: a lost or doubled frame changes them
+        if isinstance(one[key], float):
             assert two[key] == pytest.approx(one[key], abs=1e-6, nan_ok=True), key
+        else:
+            assert two[key] == one[key], key
