@@ -26,7 +26,7 @@ that load from other processes spreads over all of them.
 Example::
 
     python tools/benchmarks/benchmark_openlane_eval.py --frames 200 1000 --workers 1 2 \\
-        --repeats 5 --kit /tmp/kit/eval/LANE_evaluation/lane3d
+        --repeats 5 --kit <OpenLane checkout>/eval/LANE_evaluation/lane3d
 """
 import argparse
 import json
