@@ -99,7 +99,9 @@ def test_forward_shapes_levels_and_gradients():
 
     handle = transformer.layers[0].register_forward_pre_hook(capture, with_kwargs=True)
     bev_pos = lspe(heatmap, height)
-    out = transformer(img_feats, height, bev_pos, intrinsic, ground2cam, INPUT_SIZE)
+    hsdf_feat = torch.randn(2, 32, 20, 8, requires_grad=True)  # paper default: F_hsdf in the queries
+    out = transformer(img_feats, height, bev_pos, intrinsic, ground2cam, INPUT_SIZE,
+                      hsdf_feat=hsdf_feat)
     handle.remove()
     assert tuple(out.shape) == (2, 32, 20, 8)
     assert captured['shapes'].tolist() == [[6, 8], [3, 4]]
@@ -118,7 +120,7 @@ def test_forward_shapes_levels_and_gradients():
             assert attn.attention_weights.weight.grad.abs().sum() > 0
             assert attn.sampling_offsets.weight.grad.abs().sum() > 0
     assert lspe.semantic_vector.grad.abs().sum() > 0
-    assert lspe.column_embedding.weight.grad.abs().sum() > 0
+    assert lspe.geo_projection.weight.grad.abs().sum() > 0  # paper p_geo: encoding of (x, y, H)
     assert heatmap.grad.abs().sum() > 0  # detach_heatmap=False
     assert img_feats[0].grad.abs().sum() > 0
     # The height map is not detached: the gradient comes back through the reference points.

@@ -37,10 +37,13 @@ def test_gradient_only_on_lane_pixels():
     grad = pred.grad[0, 0]
     # d/dx BCE(sigmoid(x), t) = (sigmoid(x) - t) / N: zero at p = t, zero off the mask
     assert torch.allclose(grad, torch.zeros_like(grad), atol=1e-15)
-    pred.grad = None
-    LaneOffsetLoss()(pred, torch.zeros_like(TARGET), MASK).backward()
-    assert pred.grad[0, 0, 0, 0].item() == pytest.approx(0.5 / 4.0, rel=1e-12)
-    assert pred.grad[0, 0, 1].abs().sum().item() == 0.0
+    # sigmoid(0) - 0 = 0.5 at pixel (0, 0), divided by N: 2 lane pixels (paper default) or
+    # all 4 pixels (official)
+    for mode, num in (('lane_pixels', 2.0), ('all_pixels', 4.0)):
+        pred.grad = None
+        LaneOffsetLoss(normalize=mode)(pred, torch.zeros_like(TARGET), MASK).backward()
+        assert pred.grad[0, 0, 0, 0].item() == pytest.approx(0.5 / num, rel=1e-12)
+        assert pred.grad[0, 0, 1].abs().sum().item() == 0.0
 
 
 def test_bad_arguments():

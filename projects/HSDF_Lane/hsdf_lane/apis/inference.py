@@ -9,6 +9,7 @@ in OpenLane's convention (the JSON ``extrinsic``, Waymo camera -> vehicle) or as
 ``docs/inference_and_visualization.md``.
 """
 import copy
+import logging
 import os.path as osp
 from contextlib import contextmanager
 from pathlib import Path
@@ -72,7 +73,7 @@ def init_lane_model(config: Union[str, Path, Config],
     model = MODELS.build(config.model)
     if checkpoint is None:
         print_log('init_lane_model: no checkpoint given, the weights are random',
-                  logger='current', level=30)
+                  logger='current', level=logging.WARNING)
     else:
         if not osp.isfile(checkpoint):
             raise FileNotFoundError(f'init_lane_model: checkpoint {checkpoint} does not exist')
