@@ -11,6 +11,9 @@ from torch import Tensor
 from ...registry import MODELS, TASK_UTILS
 from ...structures.lane_data_sample import LaneSampleList as SampleList
 from ..utils.official_checkpoint import check_official_weights_fit
+from .fast_inference import fast_inference_context
+
+INFERENCE_PATHS = ('exact', 'training_graph')
 
 
 @MODELS.register_module()
@@ -50,8 +53,16 @@ class HSDFLane(BaseModel):
         init_cfg (dict, optional): mmengine init config.
         train_cfg (dict, optional): accepted as mmdet3d detectors accept it (mmdet3d's
             ``init_model`` sets ``model.train_cfg=None``); kept as ``self.train_cfg``, unused.
-        test_cfg (dict, optional): likewise; kept as ``self.test_cfg``, unused (the
-            post-processing is configured by ``post_processor``).
+        test_cfg (dict, optional): how :meth:`predict` runs the network (the post-processing
+            is configured by ``post_processor``; docs/deployment.md "Inference paths"):
+
+            - ``inference_path``: ``'exact'`` (default) computes only what ``predict``
+              returns, equal to the training graph up to float rounding
+              (:meth:`forward_inference`); ``'training_graph'`` runs :meth:`_forward`.
+            - ``fast`` (bool): on top of the exact path, the changes that move the outputs
+              slightly (:meth:`forward_inference`). Defaults to False.
+            - ``camera_cache`` (bool): keep the camera-only geometry per distinct camera.
+              Defaults to True.
     """
 
     def __init__(self,
@@ -82,6 +93,7 @@ class HSDFLane(BaseModel):
         self.input_size = tuple(int(v) for v in input_size)
         self.hsdf_feature_level = hsdf_feature_level
         self.train_cfg, self.test_cfg = train_cfg, test_cfg
+        self._inference_options()  # validate test_cfg early
         self.backbone = MODELS.build(backbone)
         self.neck = MODELS.build(neck) if neck is not None else None
         view_transform = copy.deepcopy(view_transform)
@@ -97,6 +109,24 @@ class HSDFLane(BaseModel):
         self.lane_head = MODELS.build(lane_head)
         self.aux_head_2d = MODELS.build(aux_head_2d) if aux_head_2d is not None else None
         self.post_processor = TASK_UTILS.build(self._with_grid(post_processor))
+
+    def _inference_options(self) -> Dict[str, object]:
+        """``test_cfg``'s inference keys with their defaults (ValueError on bad values)."""
+        cfg = dict(self.test_cfg or {})
+        options = dict(inference_path=cfg.get('inference_path', 'exact'),
+                       fast=cfg.get('fast', False),
+                       camera_cache=cfg.get('camera_cache', True))
+        if options['inference_path'] not in INFERENCE_PATHS:
+            raise ValueError(f'HSDFLane: test_cfg.inference_path must be one of '
+                             f'{INFERENCE_PATHS}, got {options["inference_path"]!r}')
+        for key in ('fast', 'camera_cache'):
+            if not isinstance(options[key], bool):
+                raise ValueError(f'HSDFLane: test_cfg.{key} must be True or False, '
+                                 f'got {options[key]!r}')
+        if options['fast'] and options['inference_path'] != 'exact':
+            raise ValueError('HSDFLane: test_cfg.fast=True builds on '
+                             "test_cfg.inference_path='exact'")
+        return options
 
     def _with_grid(self, cfg: dict) -> dict:
         cfg = copy.deepcopy(cfg)
@@ -162,6 +192,55 @@ class HSDFLane(BaseModel):
             outputs.update(seg_2d=aux['seg'], embedding_2d=aux['embedding'])
         return outputs
 
+    def forward_inference(self, inputs: Tensor, data_samples: SampleList,
+                          fast: bool = False) -> Dict[str, Tensor]:
+        """The network as :meth:`predict` needs it: no 2D head, no loss-only outputs.
+
+        Exact path (``fast=False``): every stage computes only what ``predict`` reads, with
+        outputs equal to :meth:`_forward` up to float rounding (docs/deployment.md "Exact
+        inference path"): the view transform without its dense volume (camera geometry cached
+        per camera), the deformable attentions with a gather-based CPU core, the BEV head's
+        upsampled block at native resolution. ``fast=True`` adds
+        :func:`fast_inference_context` (numerics move slightly). Needs eval mode.
+
+        Args:
+            inputs (Tensor): (B, 3, H_in, W_in) normalised images.
+            data_samples (list[LaneDataSample]): with ``intrinsic`` / ``ground2cam``.
+            fast (bool): also apply the fast options. Defaults to False.
+
+        Returns:
+            dict[str, Tensor]: ``seg``, ``embedding``, ``offset`` (B, k, H, W), ``height``
+            (B, 1, H, W) and, with a heatmap head, ``heatmap`` (B, 1, H, W).
+        """
+        if self.training:
+            raise RuntimeError('HSDFLane.forward_inference is the eval-mode path; call '
+                               'model.eval() first (training uses _forward)')
+        if inputs.dim() != 4 or tuple(inputs.shape[-2:]) != self.input_size:
+            raise ValueError(f'HSDFLane: inputs must be (B, 3, {self.input_size[0]}, '
+                             f'{self.input_size[1]}) images, got {tuple(inputs.shape)}')
+        intrinsic, ground2cam = self._cameras(data_samples, inputs)
+        cache = getattr(self.view_transform, 'camera_cache', None)
+        if cache is not None:
+            cache.enabled = self._inference_options()['camera_cache']
+        with fast_inference_context(self, inputs, enabled=fast) as images:
+            feats = self.extract_feat(images)
+            hsdf_feat = feats[self.hsdf_feature_level]
+            if hasattr(self.view_transform, 'forward_inference'):
+                geometry = self.view_transform(hsdf_feat, intrinsic, ground2cam, inference=True)
+            else:
+                geometry = self.view_transform(hsdf_feat, intrinsic, ground2cam)
+            heatmap = (self.heatmap_head(geometry['features'])
+                       if self.heatmap_head is not None else None)
+            bev_pos = self.lspe(heatmap, geometry['height'])
+            bev_feat = self.transformer(list(feats), geometry['height'], bev_pos, intrinsic,
+                                        ground2cam, self.input_size,
+                                        hsdf_feat=geometry['features'], inference=True)
+            outputs = dict(self.lane_head(bev_feat, inference=True))
+        outputs['height'] = geometry['height']
+        if heatmap is not None:
+            outputs['heatmap'] = heatmap
+        return {key: value.float() for key, value in outputs.items()}
+
     @staticmethod
     def _cameras(data_samples: Optional[SampleList], inputs: Tensor) -> Tuple[Tensor, Tensor]:
         """Stack ``intrinsic`` (B, 3, 3) and ``ground2cam`` (B, 4, 4) from the samples."""
@@ -222,12 +301,19 @@ class HSDFLane(BaseModel):
     def predict(self, inputs: Tensor, data_samples: SampleList) -> SampleList:
         """3D lanes and the height map for each sample (the 2D head is skipped).
 
+        In eval mode the network runs :meth:`forward_inference` (``test_cfg.inference_path``
+        and ``test_cfg.fast`` choose the path), in train mode :meth:`_forward`.
+
         Returns:
             list[LaneDataSample]: the input samples with ``pred_lanes_3d`` (points list of
             (n, 3) ground-frame arrays with increasing y, ``scores``, ``labels``) and
             ``pred_height_map`` (``height`` (1, H, W)).
         """
-        outputs = self._forward(inputs, data_samples)
+        options = self._inference_options()
+        if options['inference_path'] == 'exact' and not self.training:
+            outputs = self.forward_inference(inputs, data_samples, fast=options['fast'])
+        else:
+            outputs = self._forward(inputs, data_samples)
         lanes = self.post_processor(outputs)
         for sample, lanes_3d, height in zip(data_samples, lanes, outputs['height']):
             sample.pred_lanes_3d = lanes_3d

@@ -100,11 +100,14 @@ class BEVLaneHead(BaseModule):
         self.loss_embedding = MODELS.build(loss_embedding)
         self.loss_offset = MODELS.build(loss_offset)
 
-    def forward(self, bev_feat: Tensor) -> Dict[str, Tensor]:
+    def forward(self, bev_feat: Tensor, inference: bool = False) -> Dict[str, Tensor]:
         """Predict the BEV lane maps.
 
         Args:
             bev_feat (Tensor): (B, C, H, W) BEV feature.
+            inference (bool): eval-mode path: with ``upsample_first`` the first block runs
+                as :meth:`LaneResidualBlock.forward_upsampled` (no 2H x 2W convolution,
+                equal up to float rounding). Defaults to False.
 
         Returns:
             dict[str, Tensor]: ``seg`` (B, 1, H, W) logits, ``embedding``
@@ -113,6 +116,8 @@ class BEVLaneHead(BaseModule):
         if bev_feat.dim() != 4 or bev_feat.shape[1] != self.in_channels:
             raise ValueError(f'BEVLaneHead.forward: bev_feat must have shape '
                              f'(B, {self.in_channels}, H, W), got {tuple(bev_feat.shape)}')
+        if inference and self.upsample_first:
+            return self.branches(self.reduce_block(self.lift_block.forward_upsampled(bev_feat)))
         size = bev_feat.shape[-2:]
         x = bev_feat
         if self.upsample_first:

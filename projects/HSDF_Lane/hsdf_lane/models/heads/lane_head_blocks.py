@@ -22,6 +22,7 @@ code leaves PyTorch's default uniform bias init.
 """
 from typing import Dict, Iterable, Mapping, Optional, Sequence
 
+import torch.nn.functional as F
 from mmcv.cnn import ConvModule
 from mmengine.model import kaiming_init
 from torch import Tensor, nn
@@ -120,6 +121,69 @@ class LaneResidualBlock(nn.Module):
             Tensor: (B, out_channels, H, W).
         """
         return self.relu(self.body(x) + self.shortcut(x))
+
+
+    def forward_upsampled(self, x: Tensor) -> Tensor:
+        """``resize(block(upsample2x(x)), (H, W))`` without running on the 2H x 2W map (eval).
+
+        The official BEV head upsamples x2 (nearest), runs this block and resizes back to
+        (H, W) (nearest: the cells of even row and column). Written out (docs/deployment.md
+        "Exact inference path"):
+
+        * the first 3x3 conv on the upsampled map: every 2H x 2W output is a sum of the 9
+          per-tap 1x1 products ``w[:, :, dy, dx] x`` taken at native resolution, so the 9
+          products are computed once on the H x W map (9 x mid channels, a quarter of the
+          multiply-adds) and summed per output phase;
+        * the second 3x3 conv only at the kept (even) cells: a stride-2 conv;
+        * the 1x1 shortcut commutes with the nearest upsample: it runs on ``x``.
+
+        Dropout2d is the identity in eval mode. Equal to the upsample / block / resize
+        formulation up to float rounding.
+
+        Args:
+            x (Tensor): (B, in_channels, H, W).
+
+        Returns:
+            Tensor: (B, out_channels, H, W).
+        """
+        if self.training:
+            raise RuntimeError('LaneResidualBlock.forward_upsampled is the eval-mode path; '
+                               'call model.eval() first')
+        first, second = self.body[0], self.body[2]
+        for module in (first, second):
+            if tuple(module.order) != ('conv', 'norm', 'act') or module.conv.stride != (1, 1):
+                raise ValueError('LaneResidualBlock.forward_upsampled needs conv-norm-act '
+                                 'ConvModules with stride 1')
+        weight = first.conv.weight  # (mid, in, 3, 3)
+        mid = weight.shape[0]
+        batch, _, height, width = x.shape
+        taps = F.conv2d(x, weight.permute(2, 3, 0, 1).reshape(9 * mid, -1, 1, 1))
+        taps = F.pad(taps, (1, 1, 1, 1)).view(batch, 3, 3, mid, height + 2, width + 2)
+        upsampled = x.new_empty(batch, mid, height, 2, width, 2)
+        for row_phase in (0, 1):
+            for col_phase in (0, 1):
+                total = None
+                for dy in range(3):
+                    # output row 2i + row_phase, tap dy reads input row i + (phase + dy - 1) // 2
+                    top = (row_phase + dy - 1) // 2 + 1
+                    for dx in range(3):
+                        left = (col_phase + dx - 1) // 2 + 1
+                        tap = taps[:, dy, dx, :, top:top + height, left:left + width]
+                        total = tap.clone() if total is None else total.add_(tap)
+                upsampled[:, :, :, row_phase, :, col_phase] = total
+        upsampled = upsampled.view(batch, mid, 2 * height, 2 * width)
+        if first.conv.bias is not None:
+            upsampled = upsampled + first.conv.bias.view(1, -1, 1, 1)
+        if first.with_norm:
+            upsampled = first.norm(upsampled)
+        if first.with_activation:
+            upsampled = first.activate(upsampled)
+        body = F.conv2d(upsampled, second.conv.weight, second.conv.bias, stride=2, padding=1)
+        if second.with_norm:
+            body = second.norm(body)
+        if second.with_activation:
+            body = second.activate(body)
+        return self.relu(body + self.shortcut(x))
 
 
 class LaneMultiBranchHead(nn.Module):

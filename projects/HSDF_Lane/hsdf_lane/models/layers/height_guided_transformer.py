@@ -99,7 +99,8 @@ class HeightGuidedTransformer(BaseModule):
                 intrinsic: Tensor,
                 ground2cam: Tensor,
                 input_size: Sequence[int],
-                hsdf_feat: Optional[Tensor] = None) -> Tensor:
+                hsdf_feat: Optional[Tensor] = None,
+                inference: bool = False) -> Tensor:
         """Lift the image features to the BEV grid.
 
         Args:
@@ -112,6 +113,8 @@ class HeightGuidedTransformer(BaseModule):
             input_size (Sequence[int]): (H_in, W_in) of the network input.
             hsdf_feat (Tensor, optional): (B, C, H, W) rendered HSDF feature, required when
                 ``query_content='embedding+hsdf'``.
+            inference (bool): eval-mode path of the layers (the gather-based deformable
+                attention core on CPU, equal up to float rounding). Defaults to False.
 
         Returns:
             Tensor: (B, C, H, W) BEV feature.
@@ -143,7 +146,8 @@ class HeightGuidedTransformer(BaseModule):
                           img_value=img_value,
                           img_reference_points=img_reference_points,
                           img_spatial_shapes=img_spatial_shapes,
-                          img_level_start_index=img_level_start_index)
+                          img_level_start_index=img_level_start_index,
+                          inference=inference)
         # contiguous (B, C, H, W): a permuted view is channels-last, which runs the lane head's
         # convolutions channels-last and gives their 1 x 1 weights gradients with other strides
         # than the weights (DDP: "Grad strides do not match bucket view strides")

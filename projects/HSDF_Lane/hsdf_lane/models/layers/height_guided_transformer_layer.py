@@ -8,6 +8,7 @@ from mmengine.model import BaseModule, xavier_init
 from torch import Tensor, nn
 
 from ...registry import MODELS
+from .deformable_attention_inference import deformable_attention_inference
 
 
 @MODELS.register_module()
@@ -104,7 +105,7 @@ class HeightGuidedTransformerLayer(BaseModule):
     def forward(self, query: Tensor, query_pos: Tensor, bev_reference_points: Tensor,
                 bev_spatial_shapes: Tensor, bev_level_start_index: Tensor, img_value: Tensor,
                 img_reference_points: Tensor, img_spatial_shapes: Tensor,
-                img_level_start_index: Tensor) -> Tensor:
+                img_level_start_index: Tensor, inference: bool = False) -> Tensor:
         """Run the layer.
 
         Args:
@@ -119,6 +120,9 @@ class HeightGuidedTransformerLayer(BaseModule):
             img_reference_points (Tensor): (B, N, L, 2) normalised (u, v) image locations.
             img_spatial_shapes (Tensor): (L, 2) long, (h_l, w_l) per level.
             img_level_start_index (Tensor): (L,) long, offset of each level inside ``img_value``.
+            inference (bool): eval-mode path: both attentions with the gather-based CPU core
+                (:func:`deformable_attention_inference`, equal up to float rounding).
+                Defaults to False.
 
         Returns:
             Tensor: (B, N, C) updated BEV queries.
@@ -126,6 +130,19 @@ class HeightGuidedTransformerLayer(BaseModule):
         batch_size = query.shape[0]
         if bev_reference_points.shape[0] != batch_size:
             bev_reference_points = bev_reference_points.expand(batch_size, -1, -1, -1)
+        if inference:
+            if self.training:
+                raise RuntimeError('HeightGuidedTransformerLayer: inference=True is the '
+                                   'eval-mode path; call model.eval() first')
+            self_out = deformable_attention_inference(
+                self.self_attn, query=query, value=query, identity=query,
+                query_pos=query_pos, reference_points=bev_reference_points,
+                spatial_shapes=bev_spatial_shapes, level_start_index=bev_level_start_index)
+            cross_out = deformable_attention_inference(
+                self.cross_attn, query=self.norm1(self_out), value=img_value,
+                identity=self_out, reference_points=img_reference_points,
+                spatial_shapes=img_spatial_shapes, level_start_index=img_level_start_index)
+            return self.norm3(self.ffn(self.norm2(cross_out)))
         self_out = self.self_attn(query=query,
                                   value=query,
                                   identity=query,

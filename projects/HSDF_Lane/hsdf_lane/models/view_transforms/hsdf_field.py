@@ -111,7 +111,42 @@ class HSDFField(nn.Module):
         if coords.shape[-1] != 3 or coords.shape[:-1] != features.shape[:-1]:
             raise ValueError(f'coords must have shape {tuple(features.shape[:-1]) + (3,)}, '
                              f'got {tuple(coords.shape)}')
-        encoding = fourier_encode(coords, self.num_frequencies).to(features.dtype)
-        fused = torch.cat((self.feature_proj(features), encoding), dim=-1)
+        return self._mlp(self.feature_proj(features), coords, features.dtype)
+
+    @property
+    def compress_linear(self) -> Optional[nn.Linear]:
+        """The Linear of the feature compression (None without compression)."""
+        return None if isinstance(self.feature_proj, nn.Identity) else self.feature_proj[0]
+
+    def forward_projected(self, projected: Tensor, coords: Tensor) -> Tensor:
+        """Predict s from features already passed through the compression Linear.
+
+        The inference path (docs/deployment.md) applies the compression Linear to the image
+        feature map before the bilinear sampling (both are linear, so they commute), which
+        leaves the LayerNorm and ReLU of the compression to this method.
+
+        Args:
+            projected (Tensor): (..., compress_channels) ``Linear(features)`` before the
+                LayerNorm, or (..., C) raw features without compression.
+            coords (Tensor): (..., 3) normalised coordinates.
+
+        Returns:
+            Tensor: (...) signed height distance s in metres.
+        """
+        expected = self.in_channels if self.compress_linear is None else \
+            self.compress_linear.out_features
+        if projected.shape[-1] != expected or coords.shape != projected.shape[:-1] + (3, ):
+            raise ValueError(f'HSDFField.forward_projected: projected must be (..., {expected})'
+                             f' and coords (..., 3) with the same leading shape, got '
+                             f'{tuple(projected.shape)} and {tuple(coords.shape)}')
+        feat = projected
+        if self.compress_linear is not None:
+            feat = self.feature_proj[2](self.feature_proj[1](projected))
+        return self._mlp(feat, coords, projected.dtype)
+
+    def _mlp(self, feat: Tensor, coords: Tensor, dtype: torch.dtype) -> Tensor:
+        """Fourier encoding, fusion, the two MLP blocks and the skip: (..., C') -> (...)."""
+        encoding = fourier_encode(coords, self.num_frequencies).to(dtype)
+        fused = torch.cat((feat, encoding), dim=-1)
         hidden = self.layer1(fused)
         return self.layer2(torch.cat((hidden, fused), dim=-1)).squeeze(-1)

@@ -101,6 +101,19 @@ class HSDFRenderer(nn.Module):
             height = height_raw + self.height_smooth(height_raw)
         return height, height_raw, weights
 
+    def refine_features(self, features_raw: Tensor, dtype: torch.dtype) -> Tensor:
+        """``F_hsdf = F~ + ReLU(BN(pointwise(depthwise(F~))))`` (the refinement after eq. 9).
+
+        Args:
+            features_raw (Tensor): (B, C, H, W) float32 F~.
+            dtype (torch.dtype): dtype of the image features (F~ is cast to it first).
+
+        Returns:
+            Tensor: (B, C, H, W) F_hsdf.
+        """
+        features = features_raw.to(dtype)
+        return features + self.feature_smooth(features)
+
     def forward(self, hsdf: Tensor, z: Tensor, sample_mask: Tensor, volume: Tensor,
                 relative_span: Tensor) -> Dict[str, Tensor]:
         """Render the height map and the HSDF feature.
@@ -136,7 +149,6 @@ class HSDFRenderer(nn.Module):
             # strides do not match bucket view strides" and copies them every step). For B = 1
             # the einsum is already contiguous and this is a no-op.
             features_raw = torch.einsum('bnhw,bcnhw->bchw', weights, volume.float()).contiguous()
-        features = features_raw.to(volume.dtype)
-        features = features + self.feature_smooth(features)
+        features = self.refine_features(features_raw, volume.dtype)
         return dict(height=height, height_raw=height_raw, features=features,
                     features_raw=features_raw, weights=weights)

@@ -1,11 +1,15 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """HSDF view transform: dense vertical sampling -> HSDF field -> rendering (+ its losses)."""
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
+import torch
 from mmengine.model import BaseModule
 from torch import Tensor
 
 from ...registry import MODELS
+from ..utils.bilinear_taps import bilinear_taps, gather_taps
+from ..utils.camera_cache import CameraCache, camera_key
+from ..utils.projection import project_to_feature
 
 
 @MODELS.register_module()
@@ -54,19 +58,32 @@ class HSDFViewTransform(BaseModule):
             self.sampler.points.view(-1, 3)[flat_index],
             self.sampler.relative_z.flatten()[flat_index])
         self.register_buffer('valid_coords', coords, persistent=False)
+        # inference path: the valid samples grouped by BEV cell (slots in increasing order) and
+        # the start of each cell's 4 * N(x) bilinear taps in that order
+        num_cells = self.sampler.z_samples[0].numel()
+        cells = flat_index % num_cells
+        self.register_buffer('cell_order', torch.argsort(cells, stable=True), persistent=False)
+        counts = torch.bincount(cells, minlength=num_cells)
+        self.register_buffer('cell_offsets',
+                             torch.cat((counts.new_zeros(1), 4 * counts.cumsum(0)[:-1])),
+                             persistent=False)
+        self.camera_cache = CameraCache()
 
     @property
     def grid(self):
         """The BEV grid (:class:`BEVGrid`) shared by all sub-modules."""
         return self.sampler.grid
 
-    def forward(self, img_feat: Tensor, intrinsic: Tensor, ground2cam: Tensor) -> Dict[str, Tensor]:
+    def forward(self, img_feat: Tensor, intrinsic: Tensor, ground2cam: Tensor,
+                inference: bool = False) -> Dict[str, Tensor]:
         """Run sampler, field and renderer.
 
         Args:
             img_feat (Tensor): (B, C, H_f, W_f) image features.
             intrinsic (Tensor): (B, 3, 3) K for the network input.
             ground2cam (Tensor): (B, 4, 4) ground -> OpenCV camera.
+            inference (bool): the eval-mode inference path (:meth:`forward_inference`), which
+                returns ``height`` and ``features`` only. Defaults to False.
 
         Returns:
             dict[str, Tensor]: ``height`` (B, 1, H, W), ``height_raw`` (B, 1, H, W),
@@ -74,6 +91,8 @@ class HSDFViewTransform(BaseModule):
             ``z`` (N, H, W), ``sample_mask`` (N, H, W), ``in_image`` (B, N, H, W),
             ``weights`` (B, N, H, W).
         """
+        if inference:
+            return self.forward_inference(img_feat, intrinsic, ground2cam)
         sampled = self.sampler(img_feat, intrinsic, ground2cam)
         volume = sampled['volume']
         batch, channels, num_max, height, width = volume.shape
@@ -94,6 +113,96 @@ class HSDFViewTransform(BaseModule):
             z=sampled['z'],
             sample_mask=sampled['sample_mask'],
             in_image=sampled['in_image'])
+
+    def forward_inference(self, img_feat: Tensor, intrinsic: Tensor,
+                          ground2cam: Tensor) -> Dict[str, Tensor]:
+        """The height map and F_hsdf only, without the dense feature volume (eval mode).
+
+        Equal to :meth:`forward`'s ``height`` and ``features`` up to float rounding
+        (docs/deployment.md "Exact inference path"):
+
+        * the bilinear taps of the valid samples (the only samples the field and the renderer
+          use) come from the camera-keyed :attr:`camera_cache`;
+        * the compression Linear runs on the H_f x W_f feature map before the sampling
+          (sampling and Linear are both linear), not on every sample;
+        * ``F~ = sum_k w_k V_k`` (eq. 9) is one weighted gather of the image features over each
+          cell's taps, so the (B, C, N, H, W) volume is never built.
+
+        Args:
+            img_feat (Tensor): (B, C, H_f, W_f) image features.
+            intrinsic (Tensor): (B, 3, 3) K for the network input.
+            ground2cam (Tensor): (B, 4, 4) ground -> OpenCV camera.
+
+        Returns:
+            dict[str, Tensor]: ``height`` (B, 1, H, W) and ``features`` (B, C, H, W).
+        """
+        if self.training:
+            raise RuntimeError('HSDFViewTransform.forward_inference is the eval-mode path; '
+                               'call model.eval() first (training uses forward)')
+        if not isinstance(img_feat, Tensor) or img_feat.dim() != 4:
+            shape = tuple(img_feat.shape) if isinstance(img_feat, Tensor) else type(img_feat)
+            raise ValueError(f'img_feat must be a (B, C, H_f, W_f) tensor, got {shape}')
+        heights, features = [], []
+        for index in range(img_feat.shape[0]):
+            height, feature = self._infer_one(img_feat[index], intrinsic[index:index + 1],
+                                              ground2cam[index:index + 1])
+            heights.append(height)
+            features.append(feature)
+        return dict(height=torch.cat(heights), features=torch.cat(features))
+
+    def _sample_taps(self, intrinsic: Tensor, ground2cam: Tensor,
+                     feat_size: Tuple[int, int], dtype: torch.dtype) -> Tuple[Tensor, ...]:
+        """Bilinear taps of the valid samples for one camera (cached by its values).
+
+        Returns:
+            tuple[Tensor, Tensor, Tensor, Tensor]: ``index`` / ``weight`` (M, 4) in sample
+            order and ``cell_index`` / ``cell_weight`` (M, 4) in :attr:`cell_order`.
+        """
+        sampler = self.sampler
+        align = sampler.projection_convention == 'official'
+
+        def compute() -> Tuple[Tensor, ...]:
+            points = sampler.points.view(-1, 3).index_select(0, self.valid_index)
+            loc, _, _ = project_to_feature(points, intrinsic, ground2cam, sampler.input_size,
+                                           feat_size, convention=sampler.projection_convention)
+            index, weight = bilinear_taps((loc[0] * 2 - 1).to(dtype), feat_size, align)
+            return (index, weight, index.index_select(0, self.cell_order),
+                    weight.index_select(0, self.cell_order))
+
+        key = camera_key(intrinsic, ground2cam, tuple(feat_size), str(intrinsic.device), dtype,
+                         sampler.projection_convention)
+        return self.camera_cache.get(key, compute)
+
+    def _infer_one(self, img_feat: Tensor, intrinsic: Tensor,
+                   ground2cam: Tensor) -> Tuple[Tensor, Tensor]:
+        """:meth:`forward_inference` for one (C, H_f, W_f) feature map and its (1, ...) camera."""
+        channels, feat_h, feat_w = img_feat.shape
+        num_max, height, width = self.sampler.z_samples.shape
+        index, weight, cell_index, cell_weight = self._sample_taps(
+            intrinsic, ground2cam, (feat_h, feat_w), img_feat.dtype)
+        with torch.autocast(device_type=img_feat.device.type, enabled=False):
+            table = img_feat.float().flatten(1).t()  # (P, C) pixel rows
+        linear = self.field.compress_linear
+        if linear is None:
+            projected = gather_taps(table, index, weight)
+        else:
+            # Linear(sample(f)) = sample(W f) + b: W is applied to the P pixels, not M samples
+            pixel_proj = torch.mm(table, linear.weight.t().to(table.dtype))
+            projected = gather_taps(pixel_proj, index, weight) + linear.bias
+        valid_s = self.field.forward_projected(projected, self.valid_coords)
+        hsdf = valid_s.new_zeros(num_max * height * width)
+        hsdf = hsdf.index_copy(0, self.valid_index, valid_s).view(1, num_max, height, width)
+        renderer = self.renderer
+        height_map, _, weights = renderer.render_height(hsdf, self.sampler.z_samples,
+                                                        self.sampler.sample_mask,
+                                                        self.sampler.relative_span)
+        with torch.autocast(device_type=img_feat.device.type, enabled=False):
+            sample_w = weights.flatten().index_select(0, self.valid_index)
+            tap_w = cell_weight * sample_w.index_select(0, self.cell_order)[:, None]
+            features_raw = gather_taps(table, cell_index.flatten(), tap_w.flatten(),
+                                       self.cell_offsets)  # (H * W, C)
+            features_raw = features_raw.t().reshape(1, channels, height, width).contiguous()
+        return height_map, renderer.refine_features(features_raw, img_feat.dtype)
 
     def loss(self, outputs: Dict[str, Tensor], gt_height: Tensor,
              gt_mask: Tensor) -> Dict[str, Tensor]:
