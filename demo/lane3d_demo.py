@@ -14,6 +14,8 @@ transform instead of OpenLane's Waymo camera -> vehicle. Writes ``DIR/<image ste
 ``DIR/predictions/<file_path>.json`` (the writer of ``OpenLaneMetric(format_only=True)``),
 which ``tools/eval_openlane.py --pred-dir DIR/predictions`` scores. See
 ``docs/inference_and_visualization.md``.
+
+mmcv, mmengine and the plugin (torch) are imported after the arguments are parsed.
 """
 import argparse
 import json
@@ -21,18 +23,11 @@ import os
 import os.path as osp
 import sys
 
+import numpy as np
+
 REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if REPO_ROOT not in sys.path:  # `python demo/x.py` puts demo/, not the root, on sys.path
     sys.path.insert(0, REPO_ROOT)
-
-import mmcv  # noqa: E402
-import numpy as np  # noqa: E402
-from mmengine.structures import InstanceData  # noqa: E402
-
-from projects.HSDF_Lane.hsdf_lane.apis import inference_lane3d, init_lane_model  # noqa: E402
-from projects.HSDF_Lane.hsdf_lane.evaluation.functional import (  # noqa: E402
-    load_gt_frame, write_pred_frame)
-from projects.HSDF_Lane.hsdf_lane.visualization import Lane3DLocalVisualizer  # noqa: E402
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -75,6 +70,9 @@ def gt_lanes(path: str, camera: dict):
     """GT lanes in the ground frame when CAMERA_JSON is an OpenLane annotation, else None."""
     if 'lane_lines' not in camera or 'file_path' not in camera:
         return None
+    from mmengine.structures import InstanceData
+
+    from projects.HSDF_Lane.hsdf_lane.evaluation.functional import load_gt_frame
     frame = load_gt_frame(path)
     return InstanceData(points=[np.asarray(p, np.float32) for p in frame.lanes],
                         labels=np.asarray(frame.categories, np.int64))
@@ -82,6 +80,11 @@ def gt_lanes(path: str, camera: dict):
 
 def main(argv=None) -> dict:
     args = parse_args(argv)
+    import mmcv
+
+    from projects.HSDF_Lane.hsdf_lane.apis import inference_lane3d, init_lane_model
+    from projects.HSDF_Lane.hsdf_lane.evaluation.functional import write_pred_frame
+    from projects.HSDF_Lane.hsdf_lane.visualization import Lane3DLocalVisualizer
     camera = read_camera(args.camera_json)
     model = init_lane_model(args.config, args.checkpoint, device=args.device)
     sample = inference_lane3d(model, args.image, camera['intrinsic'], camera['extrinsic'],

@@ -9,25 +9,32 @@ seen by a Waymo-like camera, and the output shapes and time are printed.
 
 Usage:
     python tools/check_geometry.py configs/hsdf_lane/hsdf-geometry_openlane-grid.py
+
+torch, mmengine and the plugin are imported after the arguments are parsed.
 """
+from __future__ import annotations
+
 import argparse
 import math
+import os.path as osp
+import sys
 import time
+from typing import TYPE_CHECKING
 
-import torch
-from mmengine.config import Config, DictAction
-from mmengine.registry import init_default_scope
+if osp.dirname(osp.abspath(__file__)) not in sys.path:
+    sys.path.insert(0, osp.dirname(osp.abspath(__file__)))
 
-from projects.HSDF_Lane.hsdf_lane.models.view_transforms.hsdf_view_transform import \
-    oracle_hsdf
-from projects.HSDF_Lane.hsdf_lane.registry import MODELS
-from projects.HSDF_Lane.hsdf_lane.testing import forward_camera
+from lane_tool_common import add_config_args, parse_cfg_options  # noqa: E402
+
+if TYPE_CHECKING:
+    import torch
+    from mmengine.config import Config
 
 
 def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('config', help='config with `view_transform` or `model.view_transform`')
-    parser.add_argument('--cfg-options', nargs='+', action=DictAction, help='config overrides')
+    add_config_args(parser, data_root=False)
     parser.add_argument('--tolerance', type=float, default=1e-3,
                         help='maximum allowed rendering error in metres')
     return parser.parse_args()
@@ -46,6 +53,7 @@ def view_transform_cfg(cfg: Config) -> dict:
 
 def analytic_surfaces(lateral: torch.Tensor, forward: torch.Tensor) -> dict:
     """Road surfaces inside the +-5 deg wedge: grade, crest, dip with camber, S-profile."""
+    import torch
     return {
         'flat': torch.zeros_like(forward),
         'grade +4%': 0.04 * forward,
@@ -57,9 +65,18 @@ def analytic_surfaces(lateral: torch.Tensor, forward: torch.Tensor) -> dict:
 
 def main() -> None:
     args = parse_args()
+    import torch
+    from mmengine.config import Config
+    from mmengine.registry import init_default_scope
+
+    from projects.HSDF_Lane.hsdf_lane.models.view_transforms.hsdf_view_transform import \
+        oracle_hsdf
+    from projects.HSDF_Lane.hsdf_lane.registry import MODELS
+    from projects.HSDF_Lane.hsdf_lane.testing import forward_camera
     cfg = Config.fromfile(args.config)
-    if args.cfg_options:
-        cfg.merge_from_dict(args.cfg_options)
+    cfg_options = parse_cfg_options(args.cfg_options)
+    if cfg_options:
+        cfg.merge_from_dict(cfg_options)
     init_default_scope(cfg.get('default_scope', 'mmdet3d'))
     view_transform = MODELS.build(view_transform_cfg(cfg)).eval()
     sampler, renderer = view_transform.sampler, view_transform.renderer

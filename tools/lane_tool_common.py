@@ -1,8 +1,9 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Argument and config handling shared by tools/train.py and tools/test.py.
+"""Argument and config handling shared by the tools (tools/train.py, tools/test.py,
+tools/misc/*, the analysis and deployment tools).
 
 Nothing heavy is imported at module level, so ``--help`` answers before torch, mmengine and
-mmdet3d load; :func:`load_config` imports mmengine.
+mmdet3d load; :func:`load_config` and :func:`parse_cfg_options` import mmengine.
 """
 import argparse
 import logging
@@ -18,15 +19,23 @@ LOADERS = ('train_dataloader', 'val_dataloader', 'test_dataloader')
 EVALUATORS = ('val_evaluator', 'test_evaluator')
 
 
-def add_common_args(parser: argparse.ArgumentParser) -> None:
-    """``--work-dir``, ``--data-root``, ``--cfg-options``, ``--launcher`` and ``--local_rank``."""
-    parser.add_argument('--work-dir', help='the dir to save logs, models and results')
-    parser.add_argument('--data-root',
-                        help='data root of every dataloader and evaluator of the config (one '
-                        'place instead of train/val/test loaders and the metric)')
+def add_config_args(parser: argparse.ArgumentParser, data_root: bool = True) -> None:
+    """``--data-root`` (unless ``data_root=False``) and ``--cfg-options``, as
+    :func:`load_config` reads them (``--cfg-options`` stays a list of ``key=value`` strings;
+    :func:`parse_cfg_options` turns it into a dict)."""
+    if data_root:
+        parser.add_argument('--data-root',
+                            help='data root of every dataloader and evaluator of the config '
+                            '(one place instead of train/val/test loaders and the metric)')
     parser.add_argument('--cfg-options', nargs='+', metavar='KEY=VALUE',
                         help='override settings in the config, key=value (list items by '
                         'index: test_evaluator.0.format_only=True)')
+
+
+def add_common_args(parser: argparse.ArgumentParser) -> None:
+    """``--work-dir``, ``--data-root``, ``--cfg-options``, ``--launcher`` and ``--local_rank``."""
+    parser.add_argument('--work-dir', help='the dir to save logs, models and results')
+    add_config_args(parser)
     parser.add_argument('--launcher', choices=['none', 'pytorch', 'slurm', 'mpi'],
                         default='none', help='job launcher')
     parser.add_argument('--local_rank', '--local-rank', type=int, default=0)
@@ -48,12 +57,17 @@ def load_config(args: argparse.Namespace):
     After ``--cfg-options``, a changed ``train_cfg.max_epochs`` is carried into the epoch-based
     schedulers (:func:`sync_schedule_with_epochs`) and loaders with ``num_workers=0`` get
     ``persistent_workers=False`` (:func:`fix_in_process_loaders`).
+
+    ``args`` needs ``config`` and ``cfg_options``; ``data_root``, ``launcher``, ``local_rank``
+    and ``work_dir`` are applied when present (tools built with :func:`add_config_args` only,
+    e.g. tools/misc/print_config.py, get neither a launcher nor a work dir).
     """
     from mmengine.config import Config
-    if 'LOCAL_RANK' not in os.environ:
+    if 'LOCAL_RANK' not in os.environ and hasattr(args, 'local_rank'):
         os.environ['LOCAL_RANK'] = str(args.local_rank)
     cfg = Config.fromfile(args.config)
-    cfg.launcher = args.launcher
+    if hasattr(args, 'launcher'):
+        cfg.launcher = args.launcher
     options = parse_cfg_options(args.cfg_options)
     file_epochs = cfg.get('train_cfg', {}).get('max_epochs')
     if options:
@@ -62,6 +76,8 @@ def load_config(args: argparse.Namespace):
     if getattr(args, 'data_root', None):
         set_data_root(cfg, args.data_root)
     fix_in_process_loaders(cfg)
+    if not hasattr(args, 'work_dir'):
+        return cfg
     if args.work_dir is not None:
         cfg.work_dir = args.work_dir
     elif cfg.get('work_dir', None) is None:

@@ -1,4 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+import json
 import os.path as osp
 
 import numpy as np
@@ -98,24 +99,28 @@ def test_full_label_file_via_split_file(tmp_path):
 
 
 def _bad_records():
-    nan_pitch = apollo_record(TRAIN[1])
-    nan_pitch['cam_pitch'] = float('nan')
+    # Lines are decoded by the core's Gen-LaneNet reader (hsdf_lane_core.apollo_jsonl), the
+    # one the Apollo-Sim evaluation uses: JSON has no NaN, and msgspec refuses 1e999.
+    huge_pitch = json.dumps(dict(apollo_record(TRAIN[1]), cam_pitch='P')).replace('"P"', '1e999')
     vis = apollo_record(TRAIN[1])
     vis['laneLines_visibility'][0] = [1.0]
     no_height = apollo_record(TRAIN[1])
     del no_height['cam_height']
     ragged = apollo_record(TRAIN[1])
     ragged['laneLines'][0] = [[0.0, 1.0], [0.0, 1.0, 2.0]]
+    above_one = apollo_record(TRAIN[1])
+    above_one['laneLines_visibility'][0][3] = 2.0
     return [
         ('{"raw_file": "images/03/0000002.jpg", "cam_height": 1.', 'malformed JSON'),
-        (nan_pitch, 'field "cam_pitch" must be a finite number'),
+        (huge_pitch, 'field "cam_pitch": number out of range'),
         (vis, 'field "laneLines_visibility[0]" has 1 entries for 12 points'),
         (no_height, 'missing field "cam_height"'),
-        (ragged, 'field "laneLines[0]" is not a numeric array'),
+        (ragged, 'field "laneLines[0][0]": expected `array` of length 3'),
+        (above_one, 'field "laneLines_visibility[0]" has values outside [0, 1]'),
     ]
 
 
-@pytest.mark.parametrize('bad_index', range(5))
+@pytest.mark.parametrize('bad_index', range(6))
 def test_bad_records_name_file_line_and_field(tmp_path, bad_index):
     root = str(tmp_path)
     _make_root(root, splits=())

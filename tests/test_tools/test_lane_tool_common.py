@@ -1,13 +1,10 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""tools/lane_tool_common.py and the tools' start-up: --data-root, the schedule that follows
-max_epochs, num_workers=0, --format-only, and --help without torch."""
+"""tools/lane_tool_common.py: --data-root, the schedule that follows max_epochs, num_workers=0,
+--format-only, and the config of the tools that take only --cfg-options / --data-root
+(``--help`` of every tool: test_tool_help.py)."""
 import argparse
-import os
-import subprocess
 import sys
 from pathlib import Path
-
-import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO_ROOT / 'tools'))
@@ -15,21 +12,6 @@ import lane_tool_common as common  # noqa: E402
 
 DEMO = str(REPO_ROOT / 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py')
 PAPER = str(REPO_ROOT / 'configs/hsdf_lane/hsdf-lane_r50_8xb4-24e_openlane-1000.py')
-#: Every tool that must answer --help before importing torch / mmengine.
-TOOLS = ('tools/train.py', 'tools/test.py', 'tools/run_demo.py',
-         'tools/create_synthetic_openlane.py', 'tools/create_data.py',
-         'tools/analysis_tools/swap_gt_outputs.py', 'tools/benchmarks/benchmark_data_pipeline.py',
-         'tools/benchmarks/benchmark_synthetic_generator.py')
-_PROBE = """
-import os, runpy, sys
-sys.argv = [sys.argv[1], '--help']
-sys.path.insert(0, os.path.dirname(os.path.abspath(sys.argv[0])))  # as `python TOOL` does
-try:
-    runpy.run_path(sys.argv[0], run_name='__main__')
-except SystemExit:
-    pass
-print('HEAVY', sorted(m for m in ('torch', 'mmengine', 'mmdet3d', 'cv2') if m in sys.modules))
-"""
 
 
 def _load(path, *options, data_root=None):
@@ -37,15 +19,6 @@ def _load(path, *options, data_root=None):
                               cfg_options=list(options) or None, work_dir=None,
                               data_root=data_root)
     return common.load_config(args)
-
-
-@pytest.mark.parametrize('tool', TOOLS)
-def test_help_answers_before_torch_is_imported(tool):
-    env = dict(os.environ, PYTHONPATH=str(REPO_ROOT))
-    proc = subprocess.run([sys.executable, '-c', _PROBE, tool], cwd=REPO_ROOT, env=env,
-                          capture_output=True, text=True, timeout=120)
-    assert 'usage:' in proc.stdout, proc.stderr[-2000:]
-    assert proc.stdout.strip().splitlines()[-1] == 'HEAVY []'
 
 
 def test_data_root_reaches_every_loader_and_metric(tmp_path):
@@ -96,3 +69,21 @@ def test_format_only_keeps_the_openlane_metric(tmp_path):
     assert [metric.type for metric in cfg.test_evaluator] == ['OpenLaneMetric']
     assert cfg.test_evaluator[0].format_only is True
     assert cfg.test_evaluator[0].outfile_prefix == str(tmp_path)
+
+
+def test_config_only_tools_get_overrides_but_no_launcher_or_work_dir(tmp_path):
+    """What tools/misc/print_config.py and browse_dataset.py load (add_config_args only)."""
+    parser = argparse.ArgumentParser()
+    parser.add_argument('config')
+    common.add_config_args(parser)
+    args = parser.parse_args([DEMO, '--data-root', str(tmp_path), '--cfg-options',
+                              'train_cfg.max_epochs=2', 'train_dataloader.num_workers=0'])
+    assert not hasattr(args, 'work_dir') and not hasattr(args, 'launcher')
+    cfg = common.load_config(args)
+    assert 'launcher' not in cfg and 'work_dir' not in cfg
+    assert cfg.train_dataloader.dataset.data_root == str(tmp_path)
+    assert (cfg.param_scheduler[1].end, cfg.param_scheduler[1].T_max) == (2, 2)
+    assert cfg.train_dataloader.persistent_workers is False
+    no_root = argparse.ArgumentParser()
+    common.add_config_args(no_root, data_root=False)
+    assert no_root.parse_args([]) == argparse.Namespace(cfg_options=None)

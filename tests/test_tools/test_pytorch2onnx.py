@@ -28,8 +28,9 @@ CONFIG = REPO_ROOT / 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-o
 
 
 def _load_tool():
-    path = REPO_ROOT / 'tools/deployment/pytorch2onnx.py'
-    spec = importlib.util.spec_from_file_location('pytorch2onnx', path)
+    """tools/deployment/onnx_export.py, the module behind the pytorch2onnx.py command line."""
+    path = REPO_ROOT / 'tools/deployment/onnx_export.py'
+    spec = importlib.util.spec_from_file_location('onnx_export', path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module

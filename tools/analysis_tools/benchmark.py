@@ -8,7 +8,7 @@ parameter count. This tool does the same for any config: ``--warmup`` / ``--iter
 post-processing, the 2D auxiliary head excluded as in ``predict``) and the whole ``predict``
 (with the post-processing), and prints FPS, the mean and the 50/90/99th latency percentiles,
 the parameter counts of ``get_flops.py`` and the MACs counted by
-``tools/benchmarks/benchmark_model.py``'s ``count_macs`` (mmengine's ``FlopAnalyzer``).
+``tools/benchmarks/model_macs.py``'s ``count_macs`` (mmengine's ``FlopAnalyzer``).
 
 Without CHECKPOINT the weights are random (the network time does not depend on them; the
 post-processing time does, through the number of lane pixels). The input is one synthetic
@@ -27,19 +27,20 @@ from contextlib import nullcontext
 from typing import Callable, Dict, List
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools', 'benchmarks'),
+for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools'),
+              osp.join(REPO_ROOT, 'tools', 'benchmarks'),
               osp.join(REPO_ROOT, 'tools', 'analysis_tools')):
     if _path not in sys.path:
         sys.path.insert(0, _path)
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+from lane_tool_common import add_config_args, parse_cfg_options  # noqa: E402
 
 PERCENTILES = (50, 90, 99)
 
 
 def time_runs(step: Callable[[], object], warmup: int, iters: int, device: str) -> List[float]:
     """Seconds of each of ``iters`` calls of ``step`` after ``warmup`` untimed ones."""
+    import torch
     sync = torch.cuda.synchronize if device.startswith('cuda') else (lambda: None)
     for _ in range(warmup):
         step()
@@ -55,6 +56,7 @@ def time_runs(step: Callable[[], object], warmup: int, iters: int, device: str) 
 
 def latency_summary(times: List[float]) -> Dict[str, float]:
     """FPS (1 / mean latency), mean and percentile latencies in milliseconds."""
+    import numpy as np
     values = np.asarray(times, np.float64)
     summary = dict(fps=float(1.0 / values.mean()), mean_ms=float(1e3 * values.mean()))
     for q in PERCENTILES:
@@ -63,25 +65,27 @@ def latency_summary(times: List[float]) -> Dict[str, float]:
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    from mmengine.config import DictAction
     parser = argparse.ArgumentParser(description='Benchmark inference (batch 1)')
     parser.add_argument('config', help='config file path')
     parser.add_argument('checkpoint', nargs='?', help='checkpoint (random weights without it)')
-    parser.add_argument('--device', default='cuda' if torch.cuda.is_available() else 'cpu',
-                        help="'cpu' or 'cuda[:N]'")
+    parser.add_argument('--device',
+                        help="'cpu' or 'cuda[:N]' (default: cuda when available, else cpu)")
     parser.add_argument('--fp16', action='store_true', help='autocast to float16 (CUDA only)')
     parser.add_argument('--warmup', type=int, help='untimed iterations (100 CUDA / 2 CPU)')
     parser.add_argument('--iters', type=int, help='timed iterations (500 CUDA / 5 CPU)')
     parser.add_argument('--threads', type=int, help='torch CPU threads')
     parser.add_argument('--no-macs', action='store_true', help='skip the MAC count')
-    parser.add_argument('--cfg-options', nargs='+', action=DictAction,
-                        help='override settings in the config, key=value')
+    add_config_args(parser, data_root=False)
     parser.add_argument('--out', help='also write the figures to this JSON file')
     return parser.parse_args(argv)
 
 
 def main(argv=None) -> dict:
     args = parse_args(argv)
+    import torch
+    if args.device is None:
+        args.device = 'cuda' if torch.cuda.is_available() else 'cpu'
+    cfg_options = parse_cfg_options(args.cfg_options)
     cuda = args.device.startswith('cuda')
     if cuda and not torch.cuda.is_available():
         raise SystemExit('error: --device cuda but CUDA is not available')
@@ -94,12 +98,12 @@ def main(argv=None) -> dict:
     iters = args.iters if args.iters is not None else (500 if cuda else 5)
     if iters < 1 or warmup < 0:
         raise SystemExit('error: --iters must be >= 1 and --warmup >= 0')
-    from benchmark_model import count_macs
+    from model_macs import count_macs
     from get_flops import parameter_counts
 
     from projects.HSDF_Lane.hsdf_lane.apis import init_lane_model
     from projects.HSDF_Lane.hsdf_lane.testing import create_lane_inputs
-    model = init_lane_model(args.config, args.checkpoint, args.device, args.cfg_options)
+    model = init_lane_model(args.config, args.checkpoint, args.device, cfg_options)
     images, samples = create_lane_inputs(model.bev_grid, model.input_size, batch_size=1,
                                          image_target_size=None)
     images = images.to(args.device)

@@ -4,7 +4,7 @@
 The model is built from ``CONFIG`` (``model.input_size`` and ``model.bev_grid`` decide the
 input); the count uses mmengine's ``get_model_complexity_info`` (its ``FlopAnalyzer``: one
 fused multiply-add = one "flop", the convention of the paper's efficiency table) on
-``model._forward`` through the wrapper of ``tools/benchmarks/benchmark_model.py``. By default
+``model._forward`` through the wrapper of ``tools/benchmarks/model_macs.py``. By default
 the inference graph is counted (no 2D auxiliary head, as ``predict`` runs);
 ``--with-aux-head`` counts the training graph. Parameters are printed in full, without the 2D
 head, without ``nn.Embedding`` tables, and thop-style (what ``thop.profile`` counts: weights of
@@ -13,24 +13,34 @@ built-in torch layers, no embeddings and no bare ``nn.Parameter``), the paper's 
 Usage:
     python tools/analysis_tools/get_flops.py CONFIG [--with-aux-head] [--table]
         [--cfg-options key=value ...]
+
+torch is imported by the functions that need it, not at module level, so ``--help`` answers
+at once.
 """
+from __future__ import annotations
+
 import argparse
 import os.path as osp
 import sys
-from typing import Dict
+from typing import TYPE_CHECKING, Dict
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools', 'benchmarks')):
+for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools'),
+              osp.join(REPO_ROOT, 'tools', 'benchmarks')):
     if _path not in sys.path:
         sys.path.insert(0, _path)
 
-import torch  # noqa: E402
-from torch import nn  # noqa: E402
+from lane_tool_common import add_config_args, parse_cfg_options  # noqa: E402
+
+if TYPE_CHECKING:
+    import torch
+    from torch import nn
 
 
 def _is_torch_layer(module: nn.Module) -> bool:
     """A built-in torch layer (``torch.nn.modules``) or a subclass of one (e.g. mmcv's
     ``Linear`` wrapper), other than ``nn.Module`` itself and ``nn.Embedding``."""
+    from torch import nn
     if isinstance(module, nn.Embedding):
         return False
     return any(cls is not nn.Module and cls.__module__.startswith('torch.nn.modules')
@@ -49,6 +59,7 @@ def parameter_counts(model: nn.Module) -> Dict[str, int]:
     """``total``, ``inference`` (without the 2D head), ``without_embeddings`` (no
     ``nn.Embedding``), ``thop`` and ``thop_inference`` (thop-style with / without the 2D head).
     """
+    from torch import nn
     total = sum(p.numel() for p in model.parameters())
     aux_head = getattr(model, 'aux_head_2d', None)
     aux = sum(p.numel() for p in aux_head.parameters()) if aux_head is not None else 0
@@ -86,7 +97,8 @@ def build_model_and_inputs(config: str, cfg_options=None, device: str = 'cpu'):
 def complexity(model: nn.Module, images: torch.Tensor, samples, with_aux: bool = False,
                show_table: bool = False) -> dict:
     """mmengine's ``get_model_complexity_info`` on the forward (MACs in ``flops``)."""
-    from benchmark_model import TensorForward
+    import torch
+    from model_macs import TensorForward
     from mmengine.analysis import get_model_complexity_info
 
     with torch.no_grad():
@@ -101,15 +113,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--with-aux-head', action='store_true',
                         help='count the training graph (with the 2D auxiliary head)')
     parser.add_argument('--table', action='store_true', help='print the per-module table')
-    from mmengine.config import DictAction
-    parser.add_argument('--cfg-options', nargs='+', action=DictAction,
-                        help='override settings in the config, key=value')
+    add_config_args(parser, data_root=False)
     return parser.parse_args(argv)
 
 
 def main(argv=None) -> dict:
     args = parse_args(argv)
-    _, model, images, samples = build_model_and_inputs(args.config, args.cfg_options)
+    _, model, images, samples = build_model_and_inputs(args.config,
+                                                       parse_cfg_options(args.cfg_options))
     info = complexity(model, images, samples, args.with_aux_head, args.table)
     params = parameter_counts(model)
     graph = 'training graph (with the 2D head)' if args.with_aux_head else \

@@ -20,6 +20,8 @@ Usage:
         --data data/synthetic_openlane --epochs 1 [--num-train-frames 400] \
         [--work-dir work_dirs/ablation] [--cfg-options KEY=VALUE ...]
 """
+from __future__ import annotations
+
 import argparse
 import json
 import os
@@ -27,14 +29,17 @@ import os.path as osp
 import re
 import sys
 import time
-from typing import Callable, Dict, List, Optional, Tuple
+from typing import TYPE_CHECKING, Callable, Dict, List, Optional, Tuple
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
+for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools')):
+    if _path not in sys.path:
+        sys.path.insert(0, _path)
 
-from mmengine.config import Config, ConfigDict, DictAction  # noqa: E402
-from mmengine.runner import Runner  # noqa: E402
+from lane_tool_common import parse_cfg_options  # noqa: E402
+
+if TYPE_CHECKING:  # mmengine is imported where it is used, so --help answers at once
+    from mmengine.config import Config
 
 DEFAULT_CONFIG = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 SWITCHES = 'configs/_base_/ablations/hsdf-lane_ablation-switches.py'
@@ -120,14 +125,17 @@ def parse_args(argv: Optional[List[str]] = None) -> argparse.Namespace:
                         help='evaluate on the first N validation frames (default: all)')
     parser.add_argument('--rows', nargs='+', help='row letters/prefixes to run (default: all)')
     parser.add_argument('--work-dir', default='work_dirs/ablation')
-    parser.add_argument('--cfg-options', nargs='+', action=DictAction,
+    parser.add_argument('--cfg-options', nargs='+', metavar='KEY=VALUE',
                         help='applied to every row before its overrides')
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    args.cfg_options = parse_cfg_options(args.cfg_options)  # key=value strings -> dict
+    return args
 
 
 def row_config(args: argparse.Namespace, switches: Config, overrides: list,
                work_dir: str) -> Config:
     """The small-scale config of one row."""
+    from mmengine.config import Config
     cfg = Config.fromfile(args.config)
     if args.cfg_options:
         cfg.merge_from_dict(args.cfg_options)
@@ -168,6 +176,7 @@ def set_epochs(cfg: Config, epochs: int) -> None:
 
 def run_row(cfg: Config) -> Dict[str, float]:
     """Train, evaluate and return the metrics (plus ``train_seconds``)."""
+    from mmengine.runner import Runner
     runner = Runner.from_cfg(cfg)
     start = time.perf_counter()
     runner.train()
@@ -210,6 +219,7 @@ def select_rows(rows: List[Row], wanted: Optional[List[str]]) -> List[Row]:
 def main(argv: Optional[List[str]] = None,
          runner_fn: Callable[[Config], Dict[str, float]] = run_row) -> List[tuple]:
     args = parse_args(argv)
+    from mmengine.config import Config
     os.chdir(REPO_ROOT)
     table = TABLES[args.table]
     switches = Config.fromfile(SWITCHES)

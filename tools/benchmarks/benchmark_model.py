@@ -19,21 +19,26 @@ paper's protocol, ``--warmup 100 --repeats 500``.
 Usage:
     python tools/benchmarks/benchmark_model.py [--models base fpn] [--repeats 3] [--threads 2]
         [--official] [--device cpu|cuda] [--warmup 1] [--fp16]
+
+torch, mmengine and the plugin are imported after the arguments are parsed; the MAC counter is
+``tools/benchmarks/model_macs.py``.
 """
+from __future__ import annotations
+
 import argparse
 import contextlib
+import os.path as osp
 import statistics
+import sys
 import time
 from collections import defaultdict
-from typing import Dict, List
+from typing import TYPE_CHECKING, Dict, List
 
-import torch
-from mmengine.analysis import FlopAnalyzer
-from mmengine.registry import init_default_scope
-from torch import nn
+if osp.dirname(osp.abspath(__file__)) not in sys.path:
+    sys.path.insert(0, osp.dirname(osp.abspath(__file__)))
 
-from projects.HSDF_Lane.hsdf_lane.registry import MODELS
-from projects.HSDF_Lane.hsdf_lane.testing import create_lane_inputs, get_model_cfg
+if TYPE_CHECKING:
+    from torch import nn
 
 MODEL_BASES = dict(base='hsdf-lane_r50.py', fpn='hsdf-lane_r50-fpn.py')
 STAGES = dict(backbone='backbone', neck='backbone', view_transform='view transform',
@@ -45,6 +50,7 @@ class StageTimer:
     """Accumulates wall time per stage with forward hooks on the detector's children."""
 
     def __init__(self, model: nn.Module, sync: bool = False) -> None:
+        import torch
         self.times: Dict[str, float] = defaultdict(float)
         self._sync = torch.cuda.synchronize if sync else (lambda: None)
         self._start: Dict[str, float] = {}
@@ -76,31 +82,14 @@ class StageTimer:
         return hook
 
 
-class TensorForward(nn.Module):
-    """``model._forward`` as a module of images only, for the FLOP counter."""
-
-    def __init__(self, model: nn.Module, samples, with_aux: bool) -> None:
-        super().__init__()
-        self.model, self.samples, self.with_aux = model, samples, with_aux
-
-    def forward(self, images: torch.Tensor):
-        out = self.model._forward(images, self.samples, with_aux=self.with_aux)
-        keys = ['seg', 'embedding', 'offset', 'height', 'heatmap']
-        keys += ['seg_2d', 'embedding_2d'] if self.with_aux else []
-        return tuple(out[key] for key in keys)
-
-
-def count_macs(model: nn.Module, images: torch.Tensor, samples, with_aux: bool):
-    analyzer = FlopAnalyzer(TensorForward(model, samples, with_aux), (images, ))
-    analyzer.unsupported_ops_warnings(False)
-    analyzer.uncalled_modules_warnings(False)
-    by_module = analyzer.by_module()
-    return analyzer.total(), {name: by_module.get(f'model.{name}', 0)
-                              for name, _ in model.named_children()}
-
-
 def benchmark(name: str, repeats: int, official: bool, device: str = 'cpu', warmup: int = 1,
               fp16: bool = False) -> None:
+    """Time ``predict`` of one model base per stage and count its MACs; print the table."""
+    import torch
+    from model_macs import count_macs
+
+    from projects.HSDF_Lane.hsdf_lane.registry import MODELS
+    from projects.HSDF_Lane.hsdf_lane.testing import create_lane_inputs, get_model_cfg
     cfg = get_model_cfg(MODEL_BASES[name], official=official)
     model = MODELS.build(cfg).eval().to(device)
     images, samples = create_lane_inputs(cfg.bev_grid, cfg.input_size, batch_size=1)
@@ -144,7 +133,7 @@ def benchmark(name: str, repeats: int, official: bool, device: str = 'cpu', warm
             print(f'  {module:<16} {macs / 1e9:8.2f} G')
 
 
-def main() -> None:
+def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--models', nargs='+', default=['base', 'fpn'], choices=MODEL_BASES)
     parser.add_argument('--repeats', type=int, default=3)
@@ -154,7 +143,15 @@ def main() -> None:
     parser.add_argument('--device', default='cpu', help='cpu or cuda[:N]')
     parser.add_argument('--warmup', type=int, default=1, help='untimed runs first')
     parser.add_argument('--fp16', action='store_true', help='predict under float16 autocast')
-    args = parser.parse_args()
+    return parser.parse_args()
+
+
+def main() -> None:
+    args = parse_args()
+    import torch
+    from mmengine.registry import init_default_scope
+
+    import projects.HSDF_Lane.hsdf_lane  # noqa: F401  (registers the modules)
     torch.set_num_threads(args.threads)
     init_default_scope('mmdet3d')
     for name in args.models:

@@ -21,6 +21,8 @@ Usage:
     python tools/benchmarks/benchmark_post_processing.py [--model-base hsdf-lane_r50.py]
         [--sources synthetic random model] [--frames 20] [--repeats 3] [--seed 0]
         [--cluster-order far_first|near_first]
+
+torch, SciPy, mmengine and the plugin are imported after the arguments are parsed.
 """
 import os
 
@@ -33,20 +35,14 @@ import time  # noqa: E402
 from typing import Dict, List  # noqa: E402
 
 import numpy as np  # noqa: E402
-import torch  # noqa: E402
-from mmengine.registry import init_default_scope  # noqa: E402
-from scipy.special import logit  # noqa: E402
-
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import \
-    generate_synthetic_openlane  # noqa: E402
-from projects.HSDF_Lane.hsdf_lane.registry import DATASETS, MODELS, TASK_UTILS, TRANSFORMS  # noqa: E402,E501
-from projects.HSDF_Lane.hsdf_lane.testing import create_lane_inputs, get_model_cfg  # noqa: E402
 
 Maps = Dict[str, np.ndarray]
 
 
 def synthetic_maps(bev_grid: dict, frames: int, seed: int) -> List[Maps]:
     """Model-like maps from the GT of ``frames`` synthetic frames (see the module doc)."""
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+    from projects.HSDF_Lane.hsdf_lane.registry import DATASETS, TRANSFORMS
     rng = np.random.default_rng(seed)
     targets = TRANSFORMS.build(dict(type='GenerateBEVLaneTargets', bev_grid=bev_grid))
     load_height = TRANSFORMS.build(dict(type='LoadLaneHeightMap', bev_grid=bev_grid))
@@ -68,6 +64,7 @@ def synthetic_maps(bev_grid: dict, frames: int, seed: int) -> List[Maps]:
 def _noisy(instance: np.ndarray, offset: np.ndarray, height: np.ndarray,
            rng: np.random.Generator) -> Maps:
     """(H, W) GT instance ids, offsets and heights -> noisy model-like maps."""
+    from scipy.special import logit
     lanes = instance > 0
     neighbours = np.zeros_like(lanes)
     neighbours[:, 1:] |= lanes[:, :-1]
@@ -97,6 +94,10 @@ def random_maps(shape, frames: int, seed: int, embedding_channels: int = 2) -> L
 
 def model_maps(model_cfg, seed: int) -> List[Maps]:
     """The maps of the model with random weights (seeded) on one random image."""
+    import torch
+
+    from projects.HSDF_Lane.hsdf_lane.registry import MODELS
+    from projects.HSDF_Lane.hsdf_lane.testing import create_lane_inputs
     torch.manual_seed(seed)
     model = MODELS.build(model_cfg).eval()
     images, samples = create_lane_inputs(model_cfg.bev_grid, model_cfg.input_size, batch_size=1)
@@ -122,7 +123,7 @@ def time_source(name: str, processor, maps: List[Maps], repeats: int) -> None:
           f'{times.mean():>9.2f} {np.median(times):>10.2f} {times.max():>8.2f}')
 
 
-def main() -> None:
+def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--model-base', default='hsdf-lane_r50.py',
                         help='file under configs/_base_/models/ (grid, post-processor, model)')
@@ -132,7 +133,16 @@ def main() -> None:
     parser.add_argument('--repeats', type=int, default=3)
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--cluster-order', choices=['far_first', 'near_first'])
-    args = parser.parse_args()
+    return parser.parse_args()
+
+
+def main() -> None:
+    args = parse_args()
+    import torch
+    from mmengine.registry import init_default_scope
+
+    from projects.HSDF_Lane.hsdf_lane.registry import TASK_UTILS
+    from projects.HSDF_Lane.hsdf_lane.testing import get_model_cfg
     torch.set_num_threads(1)
     init_default_scope('mmdet3d')
     model_cfg = get_model_cfg(args.model_base)

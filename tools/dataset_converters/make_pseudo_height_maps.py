@@ -31,32 +31,27 @@ Usage:
         --split training --lidar-dir data/openlane/lidar \
         --out-dir data/openlane/pseudo_height_maps/lidar_lane
     # add --compare-gt to print the MAE against the dense maps under <data-root>/heightmap_<split>
+
+SciPy, mmengine and the plugin (which imports torch) are imported by the functions that use
+them, so ``--help`` answers at once.
 """
+from __future__ import annotations
+
 import argparse
 import os
 import os.path as osp
 import sys
 from functools import partial
-from typing import Dict, List, Optional, Tuple
+from typing import TYPE_CHECKING, Dict, List, Optional
 
 import numpy as np
-from scipy.interpolate import LinearNDInterpolator
-from scipy.spatial import QhullError, cKDTree
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 if REPO_ROOT not in sys.path:
     sys.path.insert(0, REPO_ROOT)
 
-from mmengine.config import Config  # noqa: E402
-from mmengine.utils import track_parallel_progress, track_progress  # noqa: E402
-
-from projects.HSDF_Lane.hsdf_lane.datasets.lane_parsing import (  # noqa: E402
-    load_openlane_json, unpack_lanes)
-from projects.HSDF_Lane.hsdf_lane.datasets.openlane_dataset import \
-    scan_openlane_annotations  # noqa: E402
-from projects.HSDF_Lane.hsdf_lane.structures.bev_grid import BEVGrid  # noqa: E402
-from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import (  # noqa: E402
-    OPENCV_TO_WAYMO_CAM, check_rigid, openlane_opencv_cam_to_ground)
+if TYPE_CHECKING:
+    from projects.HSDF_Lane.hsdf_lane.structures.bev_grid import BEVGrid
 
 DEFAULT_GRID_CONFIG = osp.join(REPO_ROOT, 'configs', '_base_', 'bev_geometry.py')
 
@@ -101,6 +96,8 @@ def lane_height_map(lane_points: np.ndarray, grid: BEVGrid,
     Returns:
         np.ndarray: (2, H, W) float32, height and 0/1 mask.
     """
+    from scipy.interpolate import LinearNDInterpolator
+    from scipy.spatial import QhullError, cKDTree
     x, y = grid.cell_centers()
     cells = np.stack([x.ravel(), y.ravel()], axis=1)
     height = np.full(len(cells), np.nan)
@@ -131,6 +128,8 @@ def vehicle_to_ground(points: np.ndarray, extrinsic: np.ndarray) -> np.ndarray:
     Returns:
         np.ndarray: (N, 3) float64 ground-frame points (x right, y forward, z up).
     """
+    from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import (
+        OPENCV_TO_WAYMO_CAM, check_rigid, openlane_opencv_cam_to_ground)
     extrinsic = check_rigid(extrinsic, 'extrinsic')
     vehicle_to_cam = np.linalg.inv(extrinsic)
     transform = openlane_opencv_cam_to_ground(extrinsic)
@@ -242,6 +241,8 @@ def lidar_path(lidar_dir: str, segment: str, timestamp: str) -> str:
 
 def make_frame(frame: str, args: argparse.Namespace, grid: BEVGrid) -> Dict[str, float]:
     """Write the pseudo map of one frame; return error sums against the dense GT if asked."""
+    from projects.HSDF_Lane.hsdf_lane.datasets.lane_parsing import (load_openlane_json,
+                                                                    unpack_lanes)
     ann_dir = osp.join(args.data_root, args.version)
     info = unpack_lanes(load_openlane_json(osp.join(ann_dir, osp.splitext(frame)[0] + '.json'),
                                            expected_file_path=frame))
@@ -294,6 +295,12 @@ def parse_args(argv: Optional[List[str]] = None) -> argparse.Namespace:
 
 def main(argv: Optional[List[str]] = None) -> Dict[str, float]:
     args = parse_args(argv)
+    from mmengine.config import Config
+    from mmengine.utils import track_parallel_progress, track_progress
+
+    from projects.HSDF_Lane.hsdf_lane.datasets.openlane_dataset import \
+        scan_openlane_annotations
+    from projects.HSDF_Lane.hsdf_lane.structures.bev_grid import BEVGrid
     grid = BEVGrid.from_cfg(Config.fromfile(args.grid_config).bev_grid)
     frames = scan_openlane_annotations(osp.join(args.data_root, args.version), args.split)
     task = partial(make_frame, args=args, grid=grid)

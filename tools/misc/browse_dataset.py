@@ -7,7 +7,10 @@ resized image, the resized K, the GT height map on the model's grid) and is draw
 
 Usage:
     python tools/misc/browse_dataset.py CONFIG --output-dir DIR [--split train|val|test]
-        [--num-frames N] [--interval K] [--cfg-options ...]
+        [--num-frames N] [--interval K] [--data-root DIR] [--cfg-options ...]
+
+The config is loaded as tools/train.py loads it (``tools/lane_tool_common.py:load_config``), so
+``--data-root`` points every loader at another copy of the data.
 """
 import argparse
 import os
@@ -15,12 +18,11 @@ import os.path as osp
 import sys
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
+for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools')):
+    if _path not in sys.path:
+        sys.path.insert(0, _path)
 
-from mmengine.config import Config, DictAction  # noqa: E402
-from mmengine.registry import init_default_scope  # noqa: E402
-from mmengine.utils import ProgressBar  # noqa: E402
+from lane_tool_common import add_config_args, load_config  # noqa: E402
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -30,16 +32,15 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--split', choices=('train', 'val', 'test'), default='train')
     parser.add_argument('--num-frames', type=int, default=20, help='frames to draw (0: all)')
     parser.add_argument('--interval', type=int, default=1, help='draw every K-th frame')
-    parser.add_argument('--cfg-options', nargs='+', action=DictAction,
-                        help='override settings in the config, key=value')
+    add_config_args(parser)
     return parser.parse_args(argv)
 
 
 def main(argv=None) -> list:
     args = parse_args(argv)
-    cfg = Config.fromfile(args.config)
-    if args.cfg_options:
-        cfg.merge_from_dict(args.cfg_options)
+    from mmengine.registry import init_default_scope
+    from mmengine.utils import ProgressBar
+    cfg = load_config(args)
     init_default_scope(cfg.get('default_scope', 'mmdet3d'))
     from projects.HSDF_Lane.hsdf_lane.evaluation.functional import frame_key
     from projects.HSDF_Lane.hsdf_lane.registry import DATASETS

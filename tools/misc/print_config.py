@@ -1,37 +1,42 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Print the whole config (after ``_base_`` inheritance and ``--cfg-options``), as mmdet3d does.
+"""Print the whole config (after ``_base_`` inheritance, ``--cfg-options`` and ``--data-root``).
+
+The config is loaded as tools/train.py loads it (``tools/lane_tool_common.py:load_config``): the
+overrides, then the data root in every loader and metric, a changed ``train_cfg.max_epochs``
+carried into the epoch-based schedulers and ``persistent_workers=False`` where
+``num_workers=0``; no launcher and no work dir are added.
 
 Usage:
-    python tools/misc/print_config.py CONFIG [--cfg-options key=value ...] [--save-path FILE]
+    python tools/misc/print_config.py CONFIG [--cfg-options key=value ...] [--data-root DIR]
+        [--save-path FILE]
 """
 import argparse
 import os.path as osp
 import sys
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
+for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools')):
+    if _path not in sys.path:
+        sys.path.insert(0, _path)
 
-from mmengine.config import Config, DictAction  # noqa: E402
+from lane_tool_common import add_config_args, load_config  # noqa: E402
 
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description='Print the whole config')
     parser.add_argument('config', help='config file path')
-    parser.add_argument('--cfg-options', nargs='+', action=DictAction,
-                        help='override settings in the config, key=value')
+    add_config_args(parser)
     parser.add_argument('--save-path', help='also write the merged config to this file '
                         '(.py, .json or .yaml)')
     return parser.parse_args(argv)
 
 
-def main(argv=None) -> Config:
+def main(argv=None):
+    """Print (and optionally save) the config; return it (an mmengine ``Config``)."""
     args = parse_args(argv)
     if not osp.isfile(args.config):
         raise SystemExit(f'error: config file {args.config} does not exist')
-    cfg = Config.fromfile(args.config)
-    if args.cfg_options:
-        cfg.merge_from_dict(args.cfg_options)
+    cfg = load_config(args)
     print(f'Config:\n{cfg.pretty_text}')
     if args.save_path:
         cfg.dump(args.save_path)

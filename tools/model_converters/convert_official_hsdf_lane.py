@@ -12,6 +12,9 @@ state dict, the 18 official geometry buffers are compared with the config's geom
 dropped, and the loss buffer and the optimizer/scheduler entries are dropped and reported. The
 output holds ``state_dict`` and ``meta`` (source file, architecture, converter version) and loads
 into the config with no missing and no unexpected keys (``docs/official_checkpoints.md``).
+
+torch, mmengine and the plugin are imported by the functions that use them, so ``--help``
+answers at once.
 """
 import argparse
 import hashlib
@@ -23,20 +26,6 @@ REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 if REPO_ROOT not in sys.path:
     sys.path.insert(0, REPO_ROOT)
 
-import torch  # noqa: E402
-from mmengine.config import Config  # noqa: E402
-from mmengine.logging import print_log  # noqa: E402
-from mmengine.registry import init_default_scope  # noqa: E402
-from mmengine.runner.checkpoint import save_checkpoint  # noqa: E402
-
-from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (  # noqa: E402
-    ARCHS, CONVERTER_VERSION, OFFICIAL_CONFIGS, OfficialCheckpointError,
-    convert_official_state_dict, detect_official_arch, official_switch_differences,
-    split_official_checkpoint)
-from projects.HSDF_Lane.hsdf_lane.models.utils.official_geometry import (  # noqa: E402
-    compare_geometry_buffers, official_geometry_buffers)
-from projects.HSDF_Lane.hsdf_lane.registry import MODELS  # noqa: E402
-
 SWITCHES_FILE = 'configs/_base_/models/hsdf-lane_official-switches.py'
 
 
@@ -44,18 +33,26 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description='Convert an official HSDF-Lane checkpoint')
     parser.add_argument('src', help='official checkpoint (.pth written by the official training)')
     parser.add_argument('dst', help='output mmengine checkpoint')
-    parser.add_argument('--arch', choices=ARCHS, help='official architecture (default: detect)')
+    parser.add_argument('--arch', help='official architecture, base or fpn (default: detect '
+                        'from the keys)')
     parser.add_argument('--config', help='target config (default: the architecture\'s '
                         '*_official config); it must keep the official switches')
     parser.add_argument('--trust-checkpoint', action='store_true',
                         help='load the source with weights_only=False if it holds more than '
                         'tensors and plain containers (executes code stored in the file: only '
                         'for files you trust)')
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    if args.arch is not None:  # checked here: the list lives in the plugin, which needs torch
+        from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import ARCHS
+        if args.arch not in ARCHS:
+            parser.error(f'argument --arch: invalid choice: {args.arch!r} (choose from '
+                         + ', '.join(map(repr, ARCHS)) + ')')
+    return args
 
 
 def load_source(path: str, trust: bool) -> dict:
     """``torch.load`` on the CPU, tensors and plain containers only unless ``trust``."""
+    import torch
     if not osp.isfile(path):
         raise FileNotFoundError(f'official checkpoint not found: {path}')
     try:
@@ -69,7 +66,13 @@ def load_source(path: str, trust: bool) -> dict:
 
 def build_target(config_path: str):
     """The target config and model (official switches enforced)."""
+    from mmengine.config import Config
+    from mmengine.registry import init_default_scope
+
     import projects.HSDF_Lane.hsdf_lane  # noqa: F401  (registers the modules)
+    from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (
+        OfficialCheckpointError, official_switch_differences)
+    from projects.HSDF_Lane.hsdf_lane.registry import MODELS
     cfg = Config.fromfile(config_path)
     switches = Config.fromfile(osp.join(REPO_ROOT, SWITCHES_FILE)).official_switches
     differences = official_switch_differences(cfg.model, switches)
@@ -92,6 +95,13 @@ def sha256(path: str) -> str:
 def convert(src: str, dst: str, arch: str = None, config: str = None,
             trust: bool = False) -> dict:
     """Convert ``src`` into ``dst``; return the report printed by :func:`main`."""
+    from mmengine.runner.checkpoint import save_checkpoint
+
+    from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (
+        CONVERTER_VERSION, OFFICIAL_CONFIGS, OfficialCheckpointError,
+        convert_official_state_dict, detect_official_arch, split_official_checkpoint)
+    from projects.HSDF_Lane.hsdf_lane.models.utils.official_geometry import (
+        compare_geometry_buffers, official_geometry_buffers)
     timings, start = {}, time.perf_counter()
     checkpoint = load_source(src, trust)
     official, dropped = split_official_checkpoint(checkpoint, source=src)
@@ -125,6 +135,7 @@ def convert(src: str, dst: str, arch: str = None, config: str = None,
 
 def report(result: dict, dst: str) -> None:
     """Print the mapping statistics and the timings."""
+    from mmengine.logging import print_log
     stats, meta = result['stats'], result['meta']
     one_to_one = stats['same_name'] + stats['renamed']
     max_diff = max(result['geometry_diff'].values(), default=0.0)
@@ -151,6 +162,8 @@ def report(result: dict, dst: str) -> None:
 
 def main(argv=None) -> None:
     args = parse_args(argv)
+    from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import \
+        OfficialCheckpointError
     try:
         result = convert(args.src, args.dst, args.arch, args.config, args.trust_checkpoint)
     except (OfficialCheckpointError, ValueError, RuntimeError, FileNotFoundError) as error:

@@ -13,7 +13,7 @@ all use it. Frames (``docs/frames_and_cameras.md``):
 Every model input uses ``ground2cam``: the 4 x 4 rigid transform from the ground frame to the
 OpenCV camera frame. Intrinsics ``K`` are 3 x 3 for the image the network sees.
 """
-from typing import Tuple
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -39,20 +39,34 @@ def check_matrix(value, shape: Tuple[int, ...], name: str) -> np.ndarray:
     return array
 
 
+def rigid_problem(rows: Sequence[Sequence[float]], name: str) -> Optional[str]:
+    """Why the rows of a finite 4 x 4 matrix are not a homogeneous rigid transform (None if
+    they are): the last row must be 0 0 0 1 and the rotation block invertible.
+
+    Cheap enough to run on every evaluated frame (~1 us on Python floats): the last row is
+    compared exactly before the tolerant test, the determinant is written out.
+    """
+    (a, b, c, _), (d, e, f, _), (g, h, i, _), last_row = rows
+    last_row = list(last_row)
+    if last_row != [0.0, 0.0, 0.0, 1.0] and not np.allclose(
+            last_row, [0., 0., 0., 1.], atol=1e-6):
+        return f'{name} must be homogeneous with last row [0, 0, 0, 1], got {last_row}'
+    if abs(a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)) < 1e-6:
+        return f'{name} is not invertible (rotation block has determinant ~0)'
+    return None
+
+
 def check_rigid(matrix, name: str) -> np.ndarray:
     """Validate a 4 x 4 homogeneous rigid transform (finite, invertible, last row 0 0 0 1).
 
-    Cheap enough to run on every evaluated frame (~5 us): the last row is compared exactly
-    before the tolerant test, the determinant is written out.
+    Returns:
+        np.ndarray: (4, 4) float64 matrix; ValueError naming ``name`` otherwise
+        (:func:`check_matrix`, :func:`rigid_problem`).
     """
     matrix = check_matrix(matrix, (4, 4), name)
-    (a, b, c, _), (d, e, f, _), (g, h, i, _), last_row = matrix.tolist()
-    if last_row != [0.0, 0.0, 0.0, 1.0] and not np.allclose(last_row, [0., 0., 0., 1.],
-                                                              atol=1e-6):
-        raise ValueError(f'{name} must be homogeneous with last row [0, 0, 0, 1], '
-                         f'got {last_row}')
-    if abs(a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)) < 1e-6:
-        raise ValueError(f'{name} is not invertible (rotation block has determinant ~0)')
+    problem = rigid_problem(matrix.tolist(), name)
+    if problem is not None:
+        raise ValueError(problem)
     return matrix
 
 

@@ -39,7 +39,7 @@ def assert_matches_official(metrics, official):
     assert metrics['frames'] == 200
 
 
-@pytest.mark.parametrize('workers', [1, 2])
+@pytest.mark.parametrize('workers', [0, 2])  # 0: in this process
 def test_reproduces_the_official_evaluator(official, workers):
     metrics = evaluate_apollo_files(str(FIXTURE_DIR / 'test.json'),
                                     str(FIXTURE_DIR / 'pred.json'),
@@ -98,16 +98,16 @@ def test_small_set_by_hand(tmp_path):
 
 @pytest.mark.parametrize('which,edit,message', [
     ('gt', lambda lines: [dict(lines[0], cam_height='high')] + lines[1:],
-     r'gt\.json:1: Expected `float`, got `str` - at `\$\.cam_height`'),
+     r'gt\.json:1: field "cam_height": expected `float`, got `str`$'),
     ('gt', lambda lines: lines[:1] + [{k: v for k, v in lines[1].items() if k != 'laneLines'}],
-     r'gt\.json:2: Object missing required field `laneLines`'),
+     r'gt\.json:2: missing field "laneLines"$'),
     ('gt', lambda lines: [dict(lines[0], laneLines_visibility=[])] + lines[1:],
-     r'gt\.json:1: 1 laneLines but 0 laneLines_visibility'),
+     r'gt\.json:1: field "laneLines_visibility" has 0 entries for 1 lanes'),
     ('gt', lambda lines: lines + [lines[0]], r"gt\.json:3: raw_file 'a\.jpg' already on line 1"),
     ('pred', lambda lines: [dict(lines[0], laneLines_prob=[0.93, 0.8])] + lines[1:],
-     r'pred\.json:1: 1 laneLines but 2 laneLines_prob'),
+     r'pred\.json:1: field "laneLines_prob" has 2 entries for 1 lanes'),
     ('pred', lambda lines: [dict(lines[0], laneLines=[[[0.0, 1.0]]])] + lines[1:],
-     r'pred\.json:1: Expected `array` of length 3.* - at `\$\.laneLines\[0\]\[0\]`'),
+     r'pred\.json:1: field "laneLines\[0\]\[0\]": expected `array` of length 3'),
     ('pred', lambda lines: lines + [_pred('c.jpg')], r"pred\.json: 1 raw_file values have no GT "
      r"line in .*gt\.json, e\.g\. 'c\.jpg'"),
     ('pred', lambda lines: lines[:1], r'pred\.json: predictions are missing for 1 of 2 GT '

@@ -1,5 +1,7 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""The GT reader returns bit for bit what ``json.loads`` + the kit's selection give."""
+"""The GT reader returns bit for bit what ``json.loads`` + the kit's selection give, and
+rejects a file exactly when the datasets' rules (``hsdf_lane_core.openlane_annotation``) do,
+with their message."""
 import json
 
 import numpy as np
@@ -8,6 +10,9 @@ import pytest
 from projects.HSDF_Lane.hsdf_lane_core.evaluation import fast_path
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_gt_reader import read_openlane_gt
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import OpenLaneInputError
+from projects.HSDF_Lane.hsdf_lane_core.input_errors import LaneDataError
+from projects.HSDF_Lane.hsdf_lane_core.openlane_annotation import (decode_openlane_json,
+                                                                   validate_openlane_annotation)
 
 
 def make_gt(visibility_patterns, rng, decimals=None):
@@ -132,29 +137,75 @@ def test_unusual_but_valid_files_read_like_json(monkeypatch, edit, declined):
     assert fast_path.take_counts()[0] == ({'gt_scanner_declined': 1} if declined else {})
 
 
-@pytest.mark.parametrize('edit,message', [
-    (lambda s: s[:-40], r'c\.json: (JSON is malformed|Input data was truncated)'),
-    (lambda s: s.replace('"visibility":[1.0,', '"visibility":[true,', 1),
-     r'c\.json: lane_lines\[0\]\.visibility: Expected `float`, got `bool`'),
-    (lambda s: s.replace('"xyz":[[4.0', '"xyz":[[true', 1),
-     r'c\.json: lane_lines\[0\]\.xyz must be \[3, n\] plain numbers'),
-    (lambda s: s.replace('"xyz":[[4.0', '"xyz":[["4.0"', 1), r'lane_lines\[0\]\.xyz must be'),
-    (lambda s: s.replace('"xyz":[[4.0', '"xyz":[[[4.0]', 1), r'lane_lines\[0\]\.xyz must be'),
-    (lambda s: s.replace('"visibility":[1.0', '"visibility":5,"v":[1.0', 1),
-     r'lane_lines\[0\]\.visibility must be an array of numbers'),
-    (lambda s: s.replace('"category":1', '"category":1.0', 1),
-     r'c\.json: Expected `int`, got `float` - at `\$\.lane_lines\[0\]\.category`'),
-    (lambda s: s.replace('"category":1', '"category":"curb"', 1), r'lane_lines\[0\]\.category'),
-    (lambda s: s.replace('"extrinsic":[[1.0', '"extrinsic":[[1.0,2.0', 1),
-     r'c\.json: .* at `\$\.extrinsic\[0\]`'),
-    (lambda s: s.replace('"extrinsic"', '"extrinsics"', 1),
-     r'c\.json: Object missing required field `extrinsic`'),
-])
-def test_malformed_gt_raises_naming_file_and_field(edit, message):
-    good = json.dumps(make_gt(PREFIXES[:1], np.random.default_rng(2), decimals=3),
+def _good_gt() -> str:
+    return json.dumps(make_gt(PREFIXES[:1], np.random.default_rng(2), decimals=3),
                       separators=(',', ':'))
-    with pytest.raises(OpenLaneInputError, match=message):
-        read_openlane_gt(edit(good).encode(), 'c.json')
+
+
+def _shared_rule_message(content: bytes, source: str) -> str:
+    """What the datasets' rules (:mod:`hsdf_lane_core.openlane_annotation`) say of a file."""
+    with pytest.raises(LaneDataError) as error:
+        validate_openlane_annotation(decode_openlane_json(content, source), source)
+    return str(error.value)
+
+
+@pytest.mark.parametrize('edit,message', [
+    (lambda s: s[:-40], r'c\.json: malformed JSON \('),
+    (lambda s: s.replace('"xyz":[[4.0', '"xyz":[["4.0"', 1),
+     r'c\.json: field "lane_lines\[0\]\.xyz" is not a numeric array$'),
+    (lambda s: s.replace('"xyz":[[4.0', '"xyz":[[[4.0]', 1),
+     r'field "lane_lines\[0\]\.xyz" is not a numeric array \(rows of different lengths\)'),
+    (lambda s: s.replace('"xyz":[[4.0', '"xyz":[[1e999', 1),
+     r'field "lane_lines\[0\]\.xyz" contains NaN or inf values'),
+    (lambda s: s.replace('"visibility":[1.0', '"visibility":5,"v":[1.0', 1),
+     r'field "lane_lines\[0\]\.visibility" has 1 entries for 100 points'),
+    (lambda s: s.replace('"visibility":[1.0', '"visibility":[1.5', 1),
+     r'field "lane_lines\[0\]\.visibility" has values outside \[0, 1\]'),
+    (lambda s: s.replace('"visibility":', '"visibilities":', 1),
+     r'c\.json: missing field "lane_lines\[0\]\.visibility"'),
+    (lambda s: s.replace('"category":1', '"category":"curb"', 1),
+     r'field "lane_lines\[0\]\.category" must be an integer, got \'curb\''),
+    (lambda s: s.replace('"category":1', '"category":13', 1),
+     r'field "lane_lines\[0\]\.category" has unknown category 13'),
+    (lambda s: s.replace('"extrinsic":[[1.0', '"extrinsic":[[1.0,2.0', 1),
+     r'c\.json: field "extrinsic" is not a numeric array'),
+    (lambda s: s.replace('[0.0,0.0,0.0,1.0]]', '[0.0,0.0,1.0,1.0]]', 1),
+     r'c\.json: field "extrinsic": extrinsic must be homogeneous'),
+    (lambda s: s.replace('"extrinsic"', '"extrinsics"', 1), r'c\.json: missing field "extrinsic"'),
+    (lambda s: s.replace('"intrinsic":[[1.0', '"intrinsic":[[0.0', 1),
+     r'c\.json: field "intrinsic" is singular or has a non-positive focal length'),
+    (lambda s: s.replace('"intrinsic"', '"K"', 1), r'c\.json: missing field "intrinsic"'),
+    (lambda s: s.replace('"lane_lines":[', '"lane_lines":[7,', 1),
+     r'c\.json: field "lane_lines\[0\]" must be an object'),
+])
+def test_malformed_gt_raises_the_datasets_message(monkeypatch, edit, message):
+    monkeypatch.delenv(fast_path.STRICT_ENV, raising=False)
+    content = edit(_good_gt()).encode()
+    fast_path.take_counts()
+    with pytest.raises(LaneDataError, match=message) as error:
+        read_openlane_gt(content, 'c.json')
+    assert isinstance(error.value, OpenLaneInputError)  # what the CLIs report
+    assert str(error.value) == _shared_rule_message(content, 'c.json')
+    assert fast_path.take_counts()[0] == {}  # an invalid file counts no fallback
+
+
+@pytest.mark.parametrize('edit', [
+    lambda s: s.replace('"category":1', '"category":1.0', 1),
+    lambda s: s.replace('"xyz":[[4.0', '"xyz":[[true', 1),
+    lambda s: s.replace('"visibility":[1.0,', '"visibility":[true,', 1),
+    lambda s: s.replace('"lane_lines":[', '"lane_lines":[{"xyz":[],"visibility":[],"category":0},',
+                        1),
+])
+def test_valid_files_the_fast_path_declines_are_read_by_the_validating_path(monkeypatch, edit):
+    content = edit(_good_gt()).encode()
+    with pytest.raises(fast_path.FastPathFallback, match='gt_validating_path'):
+        read_openlane_gt(content, 'e.json')
+    monkeypatch.delenv(fast_path.STRICT_ENV, raising=False)
+    fast_path.take_counts()
+    record = read_openlane_gt(content, 'e.json')
+    assert fast_path.take_counts()[0] == {'gt_validating_path': 1}
+    expected = reference(content)
+    assert_same(record, expected[:5] + (expected[5].astype(np.int64), ))
 
 
 @pytest.mark.parametrize('change,numbers', [('append', 31), ('delete', 29)])
@@ -162,10 +213,32 @@ def test_rows_must_match_the_visibility_length(change, numbers):
     gt = make_gt([[1] * 30], np.random.default_rng(2))
     row = gt['lane_lines'][0]['xyz'][2]
     row.append(1.0) if change == 'append' else row.pop()
-    with pytest.raises(OpenLaneInputError,
-                       match=rf'lane_lines\[0\]\.xyz must be \[3, n\] with n = '
-                       rf'len\(visibility\) = 30, got a row of {numbers} numbers'):
+    with pytest.raises(LaneDataError,
+                       match=r'c\.json: field "lane_lines\[0\]\.xyz" is not a numeric array '
+                       r'\(rows of different lengths\)'):
+        read_openlane_gt(json.dumps(gt).encode(), 'c.json')
+    for xyz_row in gt['lane_lines'][0]['xyz'][:2]:
+        xyz_row.append(1.0) if change == 'append' else xyz_row.pop()
+    with pytest.raises(LaneDataError, match=rf'field "lane_lines\[0\]\.visibility" has 30 '
+                       rf'entries for {numbers} points'):
         read_openlane_gt(json.dumps(gt).encode(), 'c.json')
     del gt['lane_lines'][0]['xyz'][2]
-    with pytest.raises(OpenLaneInputError, match=r'lane_lines\[0\]\.xyz must be \[3, n\]'):
+    with pytest.raises(LaneDataError, match=r'field "lane_lines\[0\]\.xyz" must have shape '
+                       r'\(3, n\), got \(2, '):
         read_openlane_gt(json.dumps(gt).encode(), 'c.json')
+
+
+@pytest.mark.parametrize('visible,escape', [(30, False), (12, True)])
+def test_rows_longer_than_the_visibility_are_caught_where_they_are_decoded(visible, escape):
+    # With the last point visible the byte locator decodes the rows to their end. Else it
+    # never reads their tail (documented), but the msgspec locator (here: the placeholder
+    # escape in file_path makes the byte locator decline) checks every row.
+    gt = make_gt([[1] * visible + [0] * (30 - visible)], np.random.default_rng(4))
+    for row in gt['lane_lines'][0]['xyz']:
+        row.append(2.0)
+    content = json.dumps(gt, separators=(',', ':'))
+    if escape:
+        content = content.replace('"validation/', '"\\u0000validation/')
+    with pytest.raises(LaneDataError, match=r'"lane_lines\[0\]\.visibility" has 30 entries '
+                       r'for 31 points'):
+        read_openlane_gt(content.encode(), 'c.json')

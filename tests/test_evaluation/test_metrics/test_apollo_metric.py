@@ -1,7 +1,10 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""ApolloLaneMetric end to end on two hand-made frames."""
+"""ApolloLaneMetric end to end on two hand-made frames, and its fast-path report."""
+import logging
+
 import numpy as np
 import pytest
+from mmengine.logging import MMLogger
 
 from projects.HSDF_Lane.hsdf_lane.evaluation import ApolloLaneMetric
 from projects.HSDF_Lane.hsdf_lane.registry import METRICS
@@ -35,3 +38,25 @@ def test_ap_and_best_threshold():
     # at 0.95, plus (1, 0) and (0, 1). Sorted by R (stable), P(R) is 1 up to R = 0.5, then
     # runs linearly to 2/3 at R = 1: (10 + 9 - (0.1 + ... + 0.9) / 3) / 19 = 17.5 / 19.
     assert metrics['apollo/AP'] == pytest.approx(17.5 / 19, abs=1e-5)
+
+
+def test_fast_path_counts_are_logged_once_per_evaluation():
+    logger = MMLogger.get_current_instance()
+    logged = []
+    handler = logging.Handler()
+    handler.emit = logged.append
+    logger.addHandler(handler)
+    try:
+        metric = ApolloLaneMetric(thresholds=[0.5])
+        frames = [sample('00/1.jpg', [lane(1.0)], [lane(1.0), lane(-5.0)], [0.9, 0.7]),
+                  sample('00/2.jpg', [lane(2.0)], [lane(2.1)], [0.8])]
+        metric.process({}, frames)
+        metric.process({}, frames[1:])  # a padded duplicate
+        metric.evaluate(3)
+    finally:
+        logger.removeHandler(handler)
+    lines = [record.getMessage() for record in logged
+             if record.getMessage().startswith('ApolloLaneMetric: fast-path')]
+    assert lines == ['ApolloLaneMetric: fast-path fallbacks: none; evaluation branches: '
+                     'assignment_unique 2']
+    assert not any(record.levelno >= logging.WARNING for record in logged)

@@ -2,8 +2,9 @@
 """Apollo 3D Lane Synthetic dataset (Gen-LaneNet) with the official split files."""
 import os.path as osp
 from functools import partial
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple, Union
 
+from ...hsdf_lane_core.apollo_jsonl import read_jsonl_lines
 from ..registry import DATASETS
 from .base_lane_dataset import BaseLaneDataset
 from .info_collection import SkippedFrames, collect_infos
@@ -13,26 +14,29 @@ APOLLO_SPLITS = ('standard', 'rare_subset', 'illus_chg')
 APOLLO_SUBSETS = ('train', 'test')
 
 
-def parse_apollo_task(task: Tuple[str, str], drop_invisible_points: bool) -> Dict[str, Any]:
-    """Worker function: ``(source, line)`` -> raw info."""
+def parse_apollo_task(task: Tuple[str, Union[bytes, str]],
+                      drop_invisible_points: bool) -> Dict[str, Any]:
+    """Worker function: ``(source, line)`` -> raw info (:func:`parse_apollo_line`)."""
     source, line = task
     return parse_apollo_line(line, source, drop_invisible_points)
 
 
-def read_jsonl_tasks(jsonl_file: str) -> List[Tuple[str, str]]:
-    """``(file:line, text)`` of every non-empty line of a JSONL label file.
+def read_jsonl_tasks(jsonl_file: str) -> List[Tuple[str, bytes]]:
+    """``(file:line, bytes)`` of every non-empty line of a JSONL label file.
+
+    The line numbering of the core's Gen-LaneNet reader, which the Apollo-Sim evaluation uses
+    too (``hsdf_lane_core.apollo_jsonl``); each line is then decoded by a worker.
 
     Args:
         jsonl_file (str): ``laneline_label.json`` or an official split file.
 
     Returns:
-        list[tuple[str, str]]: one task per record.
+        list[tuple[str, bytes]]: one task per record.
+
+    Raises:
+        LaneFileMissingError: (a ``FileNotFoundError``) the file does not exist.
     """
-    if not osp.isfile(jsonl_file):
-        raise FileNotFoundError(f'Apollo label file {jsonl_file} does not exist')
-    with open(jsonl_file, 'r') as handle:
-        return [(f'{jsonl_file}:{line_no}', line) for line_no, line in enumerate(handle, 1)
-                if line.strip()]
+    return read_jsonl_lines(jsonl_file)
 
 
 @DATASETS.register_module()

@@ -1,9 +1,15 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Parsing and validation of OpenLane / Apollo-Sim lane annotations.
+"""Parsing of OpenLane / Apollo-Sim lane annotations into raw infos.
 
-Shared by the datasets (scan mode) and the info-file converters, so both accept and reject
-exactly the same frames. Every problem raises :class:`LaneDataError` whose message starts with
-the file (and JSONL line) and names the offending field.
+Shared by the datasets (scan mode) and the info-file converters. The field rules are those of
+the torch-free core, which the evaluation applies to its GT files too, so the datasets, the
+converters and the evaluation accept and reject exactly the same files with the same message:
+:mod:`projects.HSDF_Lane.hsdf_lane_core.openlane_annotation` (OpenLane JSON) and
+:mod:`projects.HSDF_Lane.hsdf_lane_core.apollo_jsonl` (Gen-LaneNet JSONL lines). Every problem
+raises :class:`LaneDataError` (defined there, in ``hsdf_lane_core.input_errors``) whose message
+starts with the file (and JSONL line) and names the offending field. This module adds what
+only the datasets need: the frame path must look like ``<folder>/<file>.jpg`` (it gives the
+segment and the height-map path) and, when scanning, match the annotation's location.
 
 One parsed frame (a *raw info*, the unit stored in the info files) holds ground-frame lanes in
 a packed form, one array for all points of the frame, which keeps the info file and mmengine's
@@ -20,34 +26,27 @@ serialised ``data_list`` small and fast:
 
 :func:`unpack_lanes` turns the packed arrays into the per-lane lists the pipeline reads.
 """
-import json
 import os.path as osp
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, Union
 
 import numpy as np
 
-from ..structures.camera_frames import (apollo_ground2cam, check_rigid, openlane_ground2cam,
+from ...hsdf_lane_core.apollo_jsonl import ApolloGTLine, convert_apollo_record, decode_apollo_line
+from ...hsdf_lane_core.input_errors import LaneDataError, LaneFileMissingError
+from ...hsdf_lane_core.openlane_annotation import (OPENLANE_CATEGORIES, OPENLANE_UNKNOWN_CATEGORY,
+                                                   OpenLaneAnnotation, check_intrinsic,
+                                                   read_openlane_annotation,
+                                                   validate_openlane_annotation)
+from ..structures.camera_frames import (apollo_ground2cam, openlane_ground2cam,
                                         openlane_lane_to_ground)
 
-#: The 14 annotated OpenLane categories (docs/data_preparation.md "OpenLane"), id -> name.
-OPENLANE_CATEGORIES = {
-    1: 'white-dash',
-    2: 'white-solid',
-    3: 'double-white-dash',
-    4: 'double-white-solid',
-    5: 'white-ldash-rsolid',
-    6: 'white-lsolid-rdash',
-    7: 'yellow-dash',
-    8: 'yellow-solid',
-    9: 'double-yellow-dash',
-    10: 'double-yellow-solid',
-    11: 'yellow-ldash-rsolid',
-    12: 'yellow-lsolid-rdash',
-    20: 'left-curbside',
-    21: 'right-curbside'
-}
-#: Id 0 is the spec's ``unkown`` (sic) category: accepted and kept as label 0.
-OPENLANE_UNKNOWN_CATEGORY = 0
+__all__ = [
+    'OPENLANE_CATEGORIES', 'OPENLANE_UNKNOWN_CATEGORY', 'CURB_MERGE_SOURCE', 'CURB_MERGE_TARGET',
+    'APOLLO_LANE_CATEGORY', 'APOLLO_INTRINSIC', 'INFO_VERSION', 'LaneDataError',
+    'LaneFileMissingError', 'check_intrinsic', 'pack_lanes', 'unpack_lanes', 'merge_curb_labels',
+    'parse_openlane_annotation', 'load_openlane_json', 'parse_apollo_record', 'parse_apollo_line'
+]
+
 #: ``merge_curb_categories``: right curb (21) becomes left curb (20), as PersFormer/LATR do.
 CURB_MERGE_SOURCE, CURB_MERGE_TARGET = 21, 20
 
@@ -58,73 +57,6 @@ APOLLO_INTRINSIC = np.array([[2015., 0., 960.], [0., 2015., 540.], [0., 0., 1.]]
 
 #: Version of the raw-info layout written into info files (``metainfo['info_version']``).
 INFO_VERSION = 1
-
-
-class LaneDataError(ValueError):
-    """A frame whose annotation or files are invalid; the message names the file and field."""
-
-
-class LaneFileMissingError(LaneDataError, FileNotFoundError):
-    """A file a frame names does not exist (also a ``FileNotFoundError``)."""
-
-
-def check_intrinsic(value: Any, source: str) -> np.ndarray:
-    """Validate a camera matrix K.
-
-    Args:
-        value: the JSON value, expected (3, 3) numeric.
-        source (str): file (and line) used in the error message.
-
-    Returns:
-        np.ndarray: (3, 3) float64 K with finite entries, positive focal lengths and
-        last row (0, 0, 1).
-    """
-    try:
-        intrinsic = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise LaneDataError(f'{source}: field "intrinsic" is not a numeric 3x3 matrix') from None
-    if intrinsic.shape != (3, 3):
-        raise LaneDataError(f'{source}: field "intrinsic" must have shape (3, 3), '
-                            f'got {intrinsic.shape}')
-    if not np.all(np.isfinite(intrinsic)):
-        raise LaneDataError(f'{source}: field "intrinsic" contains NaN or inf values')
-    if intrinsic[0, 0] <= 0 or intrinsic[1, 1] <= 0 or abs(np.linalg.det(intrinsic)) < 1e-9:
-        raise LaneDataError(f'{source}: field "intrinsic" is singular or has a non-positive '
-                            f'focal length (fx={intrinsic[0, 0]}, fy={intrinsic[1, 1]})')
-    if not np.allclose(intrinsic[2], [0., 0., 1.]):
-        raise LaneDataError(f'{source}: field "intrinsic" must have last row [0, 0, 1], got '
-                            f'{intrinsic[2].tolist()}')
-    return intrinsic
-
-
-def _check_extrinsic(value: Any, source: str) -> np.ndarray:
-    """Validate the OpenLane extrinsic (4, 4) rigid transform; LaneDataError otherwise."""
-    try:
-        return check_rigid(value, 'extrinsic')
-    except ValueError as err:
-        raise LaneDataError(f'{source}: field "extrinsic": {err}') from None
-
-
-def _numeric_array(value: Any, source: str, field: str) -> np.ndarray:
-    """Float64 array of a JSON value, LaneDataError naming ``field`` for ragged/non-numeric."""
-    try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise LaneDataError(f'{source}: field "{field}" is not a numeric array') from None
-    if not np.all(np.isfinite(array)):
-        raise LaneDataError(f'{source}: field "{field}" contains NaN or inf values')
-    return array
-
-
-def _check_visibility(value: Any, num_points: int, source: str, field: str) -> np.ndarray:
-    """Visibility array of ``num_points`` entries in [0, 1]."""
-    visibility = _numeric_array(value, source, field).reshape(-1)
-    if visibility.shape[0] != num_points:
-        raise LaneDataError(f'{source}: field "{field}" has {visibility.shape[0]} entries '
-                            f'for {num_points} points')
-    if np.any((visibility < 0) | (visibility > 1)):
-        raise LaneDataError(f'{source}: field "{field}" has values outside [0, 1]')
-    return visibility
 
 
 def pack_lanes(points: Sequence[np.ndarray],
@@ -196,6 +128,30 @@ def _split_frame_path(file_path: str, source: str) -> List[str]:
     return parts
 
 
+def _openlane_info(annotation: OpenLaneAnnotation, source: str, expected_file_path: Optional[str],
+                   drop_invisible_points: bool) -> Dict[str, Any]:
+    """The raw info of a validated annotation (lanes converted to the ground frame)."""
+    file_path = annotation.file_path
+    if expected_file_path is not None and file_path != expected_file_path:
+        raise LaneDataError(f'{source}: field "file_path" is "{file_path}" but the annotation '
+                            f'location implies "{expected_file_path}"')
+    parts = _split_frame_path(file_path, source)
+    extrinsic = annotation.extrinsic
+    info = dict(file_path=file_path,
+                img_path=file_path,
+                height_map_path=osp.join(f'heightmap_{parts[0]}', *parts[1:-1],
+                                         osp.splitext(parts[-1])[0] + '.npy'),
+                segment=parts[-2],
+                timestamp=osp.splitext(parts[-1])[0],
+                intrinsic=annotation.intrinsic,
+                extrinsic=extrinsic,
+                ground2cam=openlane_ground2cam(extrinsic))
+    info.update(
+        pack_lanes([openlane_lane_to_ground(xyz, extrinsic) for xyz in annotation.xyz],
+                   annotation.visibility, annotation.categories, drop_invisible_points))
+    return info
+
+
 def parse_openlane_annotation(data: Any,
                               source: str,
                               expected_file_path: Optional[str] = None,
@@ -213,62 +169,8 @@ def parse_openlane_annotation(data: Any,
         dict: a raw info (module docstring); ``height_map_path`` is
         ``heightmap_<split>/<segment>/<ts>.npy``.
     """
-    if not isinstance(data, dict):
-        raise LaneDataError(f'{source}: the JSON root must be an object, got '
-                            f'{type(data).__name__}')
-    for field in ('file_path', 'intrinsic', 'extrinsic', 'lane_lines'):
-        if field not in data:
-            raise LaneDataError(f'{source}: missing field "{field}"')
-    file_path = data['file_path']
-    if not isinstance(file_path, str):
-        raise LaneDataError(f'{source}: field "file_path" must be a string')
-    if expected_file_path is not None and file_path != expected_file_path:
-        raise LaneDataError(f'{source}: field "file_path" is "{file_path}" but the annotation '
-                            f'location implies "{expected_file_path}"')
-    parts = _split_frame_path(file_path, source)
-    intrinsic = check_intrinsic(data['intrinsic'], source)
-    extrinsic = _check_extrinsic(data['extrinsic'], source)
-    lanes = data['lane_lines']
-    if not isinstance(lanes, list):
-        raise LaneDataError(f'{source}: field "lane_lines" must be a list')
-    points, visibility, labels = [], [], []
-    for index, lane in enumerate(lanes):
-        prefix = f'lane_lines[{index}]'
-        if not isinstance(lane, dict):
-            raise LaneDataError(f'{source}: field "{prefix}" must be an object')
-        for field in ('xyz', 'visibility', 'category'):
-            if field not in lane:
-                raise LaneDataError(f'{source}: missing field "{prefix}.{field}"')
-        xyz = _numeric_array(lane['xyz'], source, f'{prefix}.xyz')
-        if xyz.size == 0:
-            xyz = xyz.reshape(3, 0)
-        if xyz.ndim != 2 or xyz.shape[0] != 3:
-            raise LaneDataError(f'{source}: field "{prefix}.xyz" must have shape (3, n), '
-                                f'got {xyz.shape}')
-        vis = _check_visibility(lane['visibility'], xyz.shape[1], source, f'{prefix}.visibility')
-        category = lane['category']
-        if (isinstance(category, bool) or not isinstance(category, (int, float))
-                or category != int(category)):
-            raise LaneDataError(f'{source}: field "{prefix}.category" must be an integer, '
-                                f'got {category!r}')
-        category = int(category)
-        if category not in OPENLANE_CATEGORIES and category != OPENLANE_UNKNOWN_CATEGORY:
-            raise LaneDataError(f'{source}: field "{prefix}.category" has unknown category '
-                                f'{category}; valid ids are 0 and {sorted(OPENLANE_CATEGORIES)}')
-        points.append(openlane_lane_to_ground(xyz, extrinsic))
-        visibility.append(vis)
-        labels.append(category)
-    info = dict(file_path=file_path,
-                img_path=file_path,
-                height_map_path=osp.join(f'heightmap_{parts[0]}', *parts[1:-1],
-                                         osp.splitext(parts[-1])[0] + '.npy'),
-                segment=parts[-2],
-                timestamp=osp.splitext(parts[-1])[0],
-                intrinsic=intrinsic,
-                extrinsic=extrinsic,
-                ground2cam=openlane_ground2cam(extrinsic))
-    info.update(pack_lanes(points, visibility, labels, drop_invisible_points))
-    return info
+    return _openlane_info(validate_openlane_annotation(data, source), source, expected_file_path,
+                          drop_invisible_points)
 
 
 def load_openlane_json(json_path: str,
@@ -284,28 +186,33 @@ def load_openlane_json(json_path: str,
     Returns:
         dict: the raw info.
     """
-    try:
-        with open(json_path, 'r') as handle:
-            data = json.load(handle)
-    except FileNotFoundError:
-        raise LaneDataError(f'{json_path}: annotation file does not exist') from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise LaneDataError(f'{json_path}: malformed JSON ({err})') from None
-    return parse_openlane_annotation(data, json_path, expected_file_path, drop_invisible_points)
+    return _openlane_info(read_openlane_annotation(json_path), json_path, expected_file_path,
+                          drop_invisible_points)
 
 
-def _finite_scalar(record: dict, field: str, source: str) -> float:
-    """A finite float field of an Apollo record."""
-    value = record[field]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-        raise LaneDataError(f'{source}: field "{field}" must be a finite number, got {value!r}')
-    return float(value)
+def _apollo_info(line: ApolloGTLine, source: str, drop_invisible_points: bool) -> Dict[str, Any]:
+    """The raw info of a checked Apollo-Sim label line."""
+    parts = _split_frame_path(line.raw_file, source)
+    points = [np.array(lane, dtype=np.float64).reshape(-1, 3) for lane in line.laneLines]
+    visibility = [np.array(vis, dtype=np.float64) for vis in line.laneLines_visibility]
+    info = dict(file_path=line.raw_file,
+                img_path=line.raw_file,
+                height_map_path=osp.join(parts[-2], osp.splitext(parts[-1])[0] + '.npy'),
+                segment=parts[-2],
+                timestamp=osp.splitext(parts[-1])[0],
+                intrinsic=APOLLO_INTRINSIC.copy(),
+                ground2cam=apollo_ground2cam(line.cam_height, line.cam_pitch),
+                cam_height=line.cam_height,
+                cam_pitch=line.cam_pitch)
+    info.update(
+        pack_lanes(points, visibility, [APOLLO_LANE_CATEGORY] * len(points), drop_invisible_points))
+    return info
 
 
 def parse_apollo_record(record: Any,
                         source: str,
                         drop_invisible_points: bool = False) -> Dict[str, Any]:
-    """Validate one Apollo-Sim JSONL record (``laneline_label.json`` / split-file line).
+    """Validate one decoded Apollo-Sim JSONL record (``laneline_label.json`` / split-file line).
 
     Args:
         record: the decoded JSON object of one line.
@@ -317,58 +224,20 @@ def parse_apollo_record(record: Any,
         ``<folder>/<id>.npy`` (relative to the ``map`` prefix), ``segment`` the image folder,
         ``timestamp`` the image id, plus ``cam_height`` and ``cam_pitch``.
     """
-    if not isinstance(record, dict):
-        raise LaneDataError(f'{source}: a record must be a JSON object, got '
-                            f'{type(record).__name__}')
-    for field in ('raw_file', 'cam_height', 'cam_pitch', 'laneLines', 'laneLines_visibility'):
-        if field not in record:
-            raise LaneDataError(f'{source}: missing field "{field}"')
-    raw_file = record['raw_file']
-    if not isinstance(raw_file, str):
-        raise LaneDataError(f'{source}: field "raw_file" must be a string')
-    parts = _split_frame_path(raw_file, source)
-    cam_height = _finite_scalar(record, 'cam_height', source)
-    cam_pitch = _finite_scalar(record, 'cam_pitch', source)
-    lanes, lanes_vis = record['laneLines'], record['laneLines_visibility']
-    if not isinstance(lanes, list) or not isinstance(lanes_vis, list):
-        raise LaneDataError(f'{source}: fields "laneLines" and "laneLines_visibility" must be '
-                            'lists')
-    if len(lanes) != len(lanes_vis):
-        raise LaneDataError(f'{source}: field "laneLines_visibility" has {len(lanes_vis)} '
-                            f'entries for {len(lanes)} lanes')
-    points, visibility = [], []
-    for index, (lane, vis) in enumerate(zip(lanes, lanes_vis)):
-        field = f'laneLines[{index}]'
-        lane = _numeric_array(lane, source, field)
-        if lane.size == 0:
-            lane = lane.reshape(0, 3)
-        if lane.ndim != 2 or lane.shape[1] != 3:
-            raise LaneDataError(f'{source}: field "{field}" must have shape (n, 3), got '
-                                f'{lane.shape}')
-        points.append(lane)
-        visibility.append(
-            _check_visibility(vis, lane.shape[0], source, f'laneLines_visibility[{index}]'))
-    info = dict(file_path=raw_file,
-                img_path=raw_file,
-                height_map_path=osp.join(parts[-2],
-                                         osp.splitext(parts[-1])[0] + '.npy'),
-                segment=parts[-2],
-                timestamp=osp.splitext(parts[-1])[0],
-                intrinsic=APOLLO_INTRINSIC.copy(),
-                ground2cam=apollo_ground2cam(cam_height, cam_pitch),
-                cam_height=cam_height,
-                cam_pitch=cam_pitch)
-    info.update(
-        pack_lanes(points, visibility, [APOLLO_LANE_CATEGORY] * len(points), drop_invisible_points))
-    return info
+    return _apollo_info(convert_apollo_record(record, source), source, drop_invisible_points)
 
 
-def parse_apollo_line(line: str,
+def parse_apollo_line(line: Union[bytes, str],
                       source: str,
                       drop_invisible_points: bool = False) -> Dict[str, Any]:
-    """Decode one JSONL line and parse it with :func:`parse_apollo_record`."""
-    try:
-        record = json.loads(line)
-    except json.JSONDecodeError as err:
-        raise LaneDataError(f'{source}: malformed JSON ({err})') from None
-    return parse_apollo_record(record, source, drop_invisible_points)
+    """Decode one JSONL line (the core's reader, as the evaluation) into a raw info.
+
+    Args:
+        line (bytes | str): the line.
+        source (str): ``<file>:<line>``, used in error messages.
+        drop_invisible_points (bool): see :func:`pack_lanes`.
+
+    Returns:
+        dict: a raw info (see :func:`parse_apollo_record`).
+    """
+    return _apollo_info(decode_apollo_line(line, source), source, drop_invisible_points)

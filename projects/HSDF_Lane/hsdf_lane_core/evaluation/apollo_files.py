@@ -7,16 +7,19 @@ Both files hold one JSON object per line, joined by ``raw_file``:
   ...] per lane, ground frame, metres) and ``laneLines_visibility`` (one 0/1 per point);
 * predictions: ``raw_file``, ``laneLines`` and ``laneLines_prob`` (one probability per lane).
 
-Centre lines are ignored (the model predicts lane lines only). As the official evaluator,
-the predicted frames are scored (every one must have a GT line); a GT frame without a
-prediction is an error too, unless ``allow_missing`` is set. Every problem raises
-:class:`OpenLaneInputError` naming the file, line and field. See ``docs/evaluation.md``.
+Centre lines are ignored (the model predicts lane lines only). Both files are read by
+:func:`..apollo_jsonl.read_apollo_jsonl`, the reader the datasets use for the label files, so
+a GT line is rejected with the message the datasets give. As the official evaluator, the
+predicted frames are scored (every one must have a GT line); a GT frame without a prediction
+is an error too, unless ``allow_missing`` is set. Every problem raises
+:class:`OpenLaneInputError` (a :class:`~..input_errors.LaneDataError` for a line) naming the
+file, line and field. See ``docs/evaluation.md``.
 """
 from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
 
-import msgspec
 import numpy as np
 
+from ..apollo_jsonl import ApolloGTLine, ApolloPredLine, read_apollo_jsonl
 from .apollo_eval import (APOLLO_PROB_THRESHOLDS, apollo_threshold_curve,
                           evaluate_apollo_frame_thresholds, summarize_apollo)
 from .fast_path import merge_counts, take_counts
@@ -24,72 +27,10 @@ from .openlane_io import iter_chunks
 from .openlane_protocol import OpenLaneFrameResult, OpenLaneInputError
 from .openlane_summary import OpenLaneAccumulator
 
-_Point = Tuple[float, float, float]
-
-
-class ApolloGTLine(msgspec.Struct):
-    """One GT line of a Gen-LaneNet JSONL file (other fields are ignored)."""
-
-    raw_file: str
-    cam_height: float
-    cam_pitch: float
-    laneLines: List[List[_Point]]
-    laneLines_visibility: List[List[float]]
-
-
-class ApolloPredLine(msgspec.Struct):
-    """One prediction line of a Gen-LaneNet JSONL file (other fields are ignored)."""
-
-    raw_file: str
-    laneLines: List[List[_Point]]
-    laneLines_prob: List[float]
-
-
-_DECODERS = {ApolloGTLine: msgspec.json.Decoder(ApolloGTLine),
-             ApolloPredLine: msgspec.json.Decoder(ApolloPredLine)}
-
-
-def read_apollo_jsonl(path: str, line_type: type) -> Dict[str, msgspec.Struct]:
-    """Read a Gen-LaneNet JSONL file into ``{raw_file: line}`` in file order.
-
-    Args:
-        path (str): the file.
-        line_type (type): :class:`ApolloGTLine` or :class:`ApolloPredLine`.
-
-    Returns:
-        dict[str, msgspec.Struct]: the decoded lines by ``raw_file``.
-
-    Raises:
-        OpenLaneInputError: a missing file, a line that is not valid JSON or lacks a field or
-            has a wrong type (``path:line: ... at $.laneLines[0][3]``), a repeated
-            ``raw_file``, or per-lane arrays of different lengths.
-    """
-    decoder = _DECODERS[line_type]
-    try:
-        with open(path, 'rb') as handle:
-            lines = handle.read().splitlines()
-    except FileNotFoundError:
-        raise OpenLaneInputError(f'{path} does not exist') from None
-    frames: Dict[str, msgspec.Struct] = {}
-    seen: Dict[str, int] = {}
-    for number, data in enumerate(lines, start=1):
-        if not data.strip():
-            continue
-        try:
-            line = decoder.decode(data)
-        except msgspec.DecodeError as err:
-            raise OpenLaneInputError(f'{path}:{number}: {err}') from None
-        if line.raw_file in seen:
-            raise OpenLaneInputError(f'{path}:{number}: raw_file {line.raw_file!r} already on '
-                                     f'line {seen[line.raw_file]}')
-        per_lane = line.laneLines_visibility if line_type is ApolloGTLine else line.laneLines_prob
-        field = 'laneLines_visibility' if line_type is ApolloGTLine else 'laneLines_prob'
-        if len(per_lane) != len(line.laneLines):
-            raise OpenLaneInputError(f'{path}:{number}: {len(line.laneLines)} laneLines but '
-                                     f'{len(per_lane)} {field}')
-        seen[line.raw_file] = number
-        frames[line.raw_file] = line
-    return frames
+__all__ = [
+    'ApolloFrame', 'ApolloGTLine', 'ApolloPredLine', 'evaluate_apollo_files',
+    'pair_apollo_frames', 'read_apollo_jsonl'
+]
 
 
 class ApolloFrame(NamedTuple):
@@ -102,7 +43,7 @@ class ApolloFrame(NamedTuple):
     pred_probs: List[float]
 
 
-def _lanes(lanes: Sequence[Sequence[_Point]]) -> List[np.ndarray]:
+def _lanes(lanes: Sequence[Sequence[Tuple[float, float, float]]]) -> List[np.ndarray]:
     return [np.array(lane, dtype=np.float64).reshape(-1, 3) for lane in lanes]
 
 
@@ -157,7 +98,7 @@ def _score_chunk(job: _ApolloChunk) -> Tuple[List[List[OpenLaneFrameResult]], Tu
 
 def evaluate_apollo_files(gt_file: str,
                           pred_file: str,
-                          workers: int = 1,
+                          workers: int = 0,
                           thresholds: Optional[Sequence[float]] = None,
                           allow_missing: bool = False,
                           chunk_size: int = 16) -> Dict:
@@ -166,7 +107,8 @@ def evaluate_apollo_files(gt_file: str,
     Args:
         gt_file (str): GT JSONL (``test.json``).
         pred_file (str): prediction JSONL.
-        workers (int): worker processes; 1 scores in this process.
+        workers (int): worker processes; 0 (the default) scores in this process, N >= 1
+            starts N worker processes (the rule of every tool, docs/evaluation.md).
         thresholds (Sequence[float], optional): lane-probability thresholds; defaults to
             ``linspace(0.05, 0.95, 19)``.
         allow_missing (bool): see :func:`pair_apollo_frames`.
@@ -178,8 +120,9 @@ def evaluate_apollo_files(gt_file: str,
         ``frames``, ``curve`` (:func:`apollo_threshold_curve`), ``missing_predictions`` and
         the fast-path report (``fallbacks``, ``branches``).
     """
-    if workers < 1 or chunk_size < 1:
-        raise ValueError(f'workers and chunk_size must be >= 1, got {workers}, {chunk_size}')
+    if workers < 0 or chunk_size < 1:
+        raise ValueError(f'workers must be >= 0 (0: in this process) and chunk_size >= 1, got '
+                         f'{workers}, {chunk_size}')
     thresholds = list(APOLLO_PROB_THRESHOLDS if thresholds is None else thresholds)
     frames, missing = pair_apollo_frames(gt_file, pred_file, allow_missing)
     jobs = [_ApolloChunk(chunk, thresholds) for chunk in iter_chunks(frames, chunk_size)]
@@ -187,7 +130,7 @@ def evaluate_apollo_files(gt_file: str,
     counts: Tuple[Dict[str, int], Dict[str, int]] = ({}, {})
     accumulators = [OpenLaneAccumulator() for _ in thresholds]
     pool = None
-    if workers > 1:
+    if workers > 0:
         import multiprocessing  # only here (~5 ms)
 
         method = 'fork' if 'fork' in multiprocessing.get_all_start_methods() else 'spawn'

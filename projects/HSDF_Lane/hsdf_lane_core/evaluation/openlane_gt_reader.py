@@ -8,22 +8,29 @@ unused and ~75 % of the ``xyz`` points are invisible), and a JSON decoder spends
 time making Python floats of them. So the file is read in two steps:
 
 1. **Locate** the ``xyz`` rows and the ``visibility`` row of every lane and decode the rest
-   (the skeleton: ``file_path`` a string, ``extrinsic`` 4 x 4 numbers, ``category`` an
-   integer) with a typed ``msgspec`` decoder. The arrays are found by byte searches
-   (:mod:`.openlane_gt_scan`); a file the byte locator declines (escapes before a lane-array
-   key, an unexpected layout, a lane value that is not an array) is located by ``msgspec``
-   itself, which validates the JSON syntax of the whole file (``xyz`` / ``visibility`` kept
-   as raw bytes, ``uv`` skipped), and a fallback is counted (:mod:`.fast_path`).
+   (the skeleton: ``file_path`` a string, ``intrinsic`` 3 x 3 and ``extrinsic`` 4 x 4
+   numbers, ``category`` an integer) with a typed ``msgspec`` decoder. The arrays are found
+   by byte searches (:mod:`.openlane_gt_scan`); a file the byte locator declines (escapes
+   before a lane-array key, an unexpected layout, a lane value that is not an array) is
+   located by ``msgspec`` itself, which validates the JSON syntax of the whole file
+   (``xyz`` / ``visibility`` kept as raw bytes, ``uv`` skipped), and a fallback is counted
+   (:mod:`.fast_path`).
 2. **Decode** the numbers, the same code for both locators: ``visibility`` rows written as
    ``0.0`` / ``1.0`` (the OpenLane files) are read straight from the bytes (other rows are
    decoded by ``msgspec``, a counted fallback); of every ``xyz`` row only the numbers up to
    the lane's last visible point are decoded, by ``orjson`` (both libraries round like
    ``json``: checked bit for bit on 3e5 tokens, halfway cases included).
 
-Errors raise :class:`OpenLaneInputError` naming the file and the field; invalid files never
-count a fallback. Not parsed by the byte locator: the ``uv`` numbers and the ``xyz`` tokens
-after the last visible point of a row, so a row longer than its visibility is only caught
-there when its last point is visible (the ``msgspec`` locator checks every row).
+The reader applies the field rules of :mod:`..openlane_annotation` (the datasets' rules) on
+what it decodes: ``intrinsic``, ``extrinsic``, the categories, the visibility values and row
+lengths, the visible points. Whatever the fast path does not accept (a rule broken, or a
+layout it does not decode, e.g. a category written ``3.0``) goes to the *validating path*:
+``json`` and :func:`~..openlane_annotation.validate_openlane_annotation`, which raises the
+:class:`~..input_errors.LaneDataError` that the datasets raise for the same file (same
+message: file and field) or, for a valid file, gives the record (a counted fallback). Fallbacks
+are counted only for files that are read. Not checked by the byte locator: the ``uv`` numbers
+and the ``xyz`` tokens after the last visible point of a row, which are never decoded (the
+``msgspec`` locator checks their JSON syntax and number).
 """
 import struct
 from typing import List, NamedTuple, Optional, Tuple
@@ -32,10 +39,13 @@ import msgspec
 import numpy as np
 import orjson
 
+from ..camera_frames import rigid_problem
+from ..openlane_annotation import (VALID_CATEGORY_IDS, OpenLaneAnnotation, decode_openlane_json,
+                                   intrinsic_problem, validate_openlane_annotation)
 from .fast_path import record_fallback
 from .openlane_gt_scan import ScanDeclined, Span, locate_arrays, placeholder_index
-from .openlane_protocol import OpenLaneInputError
 
+_Row3 = Tuple[float, float, float]
 _Row4 = Tuple[float, float, float, float]
 _ROW_DECODER = msgspec.json.Decoder(List[float])
 _DIGIT_ONE = ord('1')
@@ -51,6 +61,7 @@ class _ScannedLane(msgspec.Struct):
 
 class _ScannedSkeleton(msgspec.Struct):
     file_path: str
+    intrinsic: Tuple[_Row3, _Row3, _Row3]
     extrinsic: Tuple[_Row4, _Row4, _Row4, _Row4]
     lane_lines: List[_ScannedLane]
 
@@ -63,6 +74,7 @@ class _RawLane(msgspec.Struct):
 
 class _RawSkeleton(msgspec.Struct):
     file_path: str
+    intrinsic: Tuple[_Row3, _Row3, _Row3]
     extrinsic: Tuple[_Row4, _Row4, _Row4, _Row4]
     lane_lines: List[_RawLane]
 
@@ -96,6 +108,7 @@ class _Located(NamedTuple):
     the spans ``(after '[', at ']')`` of its three ``xyz`` rows and of its visibility row."""
 
     file_path: str
+    intrinsic: tuple
     extrinsic: tuple
     categories: List[int]
     buffers: List[bytes]
@@ -118,6 +131,10 @@ class _Visibility(NamedTuple):
     values: np.ndarray
 
 
+class _Rejected(Exception):
+    """The fast path does not accept the file: the validating path decides and explains."""
+
+
 def _locate_by_scan(data: bytes) -> _Located:
     skeleton_bytes, arrays = locate_arrays(data)
     if skeleton_bytes.count(b'\\u0000') != len(arrays):  # the placeholders must be ours
@@ -134,18 +151,19 @@ def _locate_by_scan(data: bytes) -> _Located:
         raise ScanDeclined('a placeholder names no array') from None
     if any(len(rows) != 3 for rows in xyz_rows) or any(len(row) != 1 for row in visibility_rows):
         raise ScanDeclined('xyz must have 3 rows and visibility 1')
-    return _Located(skeleton.file_path, skeleton.extrinsic, [lane.category for lane in lanes],
-                    [data] * len(lanes), xyz_rows, [rows[0] for rows in visibility_rows], False)
+    return _Located(skeleton.file_path, skeleton.intrinsic, skeleton.extrinsic,
+                    [lane.category for lane in lanes], [data] * len(lanes), xyz_rows,
+                    [rows[0] for rows in visibility_rows], False)
 
 
-def _raw_xyz_rows(raw: bytes, where: str) -> List[Span]:
+def _raw_xyz_rows(raw: bytes) -> List[Span]:
     """Spans of the three rows of a raw ``xyz`` value (valid JSON: ``msgspec`` checked it).
 
     Without quotes, ``u`` or ``l`` it holds no string, object or literal (true/false/null),
     so it is arrays of numbers; with four '[' and this layout, exactly three rows of them.
     """
     if b'"' in raw or b'u' in raw or b'l' in raw or raw.count(b'[') != 4 or raw[:1] != b'[':
-        raise OpenLaneInputError(f'{where}.xyz must be [3, n] plain numbers')
+        raise _Rejected
     spans, pos = [], 1
     for _ in range(3):
         start = raw.index(b'[', pos) + 1
@@ -153,39 +171,39 @@ def _raw_xyz_rows(raw: bytes, where: str) -> List[Span]:
         spans.append((start, pos))
         pos += 1
     if raw[pos:-1].strip(_WHITESPACE):
-        raise OpenLaneInputError(f'{where}.xyz must be [3, n] plain numbers')
+        raise _Rejected
     return spans
 
 
-def _locate_by_msgspec(data: bytes, source: str) -> _Located:
+def _locate_by_msgspec(data: bytes) -> _Located:
     try:
         skeleton = _RAW_DECODER.decode(data)
-    except msgspec.DecodeError as err:
-        raise OpenLaneInputError(f'{source}: {err}') from None
+    except msgspec.DecodeError:
+        raise _Rejected from None
     buffers, xyz_rows, visibility_rows = [], [], []
-    for idx, lane in enumerate(skeleton.lane_lines):
-        where = f'{source}: lane_lines[{idx}]'
+    for lane in skeleton.lane_lines:
         xyz, visibility = bytes(lane.xyz), bytes(lane.visibility)
         if visibility[:1] != b'[':  # valid JSON, so it also ends with ']'
-            raise OpenLaneInputError(f'{where}.visibility must be an array of numbers')
+            raise _Rejected
         # One buffer per lane: xyz, then the visibility row after it.
         buffers.append(xyz + visibility)
-        xyz_rows.append(_raw_xyz_rows(xyz, where))
+        xyz_rows.append(_raw_xyz_rows(xyz))
         visibility_rows.append((len(xyz) + 1, len(xyz) + len(visibility) - 1))
-    return _Located(skeleton.file_path, skeleton.extrinsic,
+    return _Located(skeleton.file_path, skeleton.intrinsic, skeleton.extrinsic,
                     [lane.category for lane in skeleton.lane_lines], buffers, xyz_rows,
                     visibility_rows, True)
 
 
-def _general_visibility(located: _Located, source: str) -> _Visibility:
-    """Visibility rows that are not all ``0.0`` / ``1.0``, decoded as numbers."""
+def _general_visibility(located: _Located, fallbacks: List[str]) -> _Visibility:
+    """Visibility rows that are not all ``0.0`` / ``1.0``, decoded as numbers in [0, 1]."""
     sizes, firsts, stops, masks, values = [], [], [], [], []
-    for idx, (buffer, (start, close)) in enumerate(zip(located.buffers,
-                                                       located.visibility_rows)):
+    for buffer, (start, close) in zip(located.buffers, located.visibility_rows):
         try:
             row = np.array(_ROW_DECODER.decode(buffer[start - 1:close + 1]), dtype=np.float64)
-        except msgspec.DecodeError as err:
-            raise OpenLaneInputError(f'{source}: lane_lines[{idx}].visibility: {err}') from None
+        except msgspec.DecodeError:
+            raise _Rejected from None
+        if not np.all((row >= 0) & (row <= 1)):  # also NaN / inf
+            raise _Rejected
         visible = np.flatnonzero(row > 0)
         first, stop = (int(visible[0]), int(visible[-1]) + 1) if visible.shape[0] else (0, 0)
         sizes.append(row.shape[0])
@@ -193,7 +211,7 @@ def _general_visibility(located: _Located, source: str) -> _Visibility:
         stops.append(stop)
         masks.append(row[first:stop] > 0)
         values.append(row[visible])
-    record_fallback('gt_visibility_not_binary')
+    fallbacks.append('gt_visibility_not_binary')
     return _Visibility(sizes, firsts, stops, [int(mask.sum()) for mask in masks],
                        np.concatenate(masks), np.concatenate(values))
 
@@ -208,7 +226,7 @@ def _cell_template(length: int) -> Tuple[np.ndarray, np.ndarray]:
     return _TEMPLATES[0][:length], _TEMPLATES[1][:length]
 
 
-def _read_visibility(located: _Located, source: str) -> _Visibility:
+def _read_visibility(located: _Located, fallbacks: List[str]) -> _Visibility:
     """All visibility rows. Rows of ``0.0`` / ``1.0`` (any whitespace) are read from the
     bytes: without whitespace, joined by commas, every 4-byte cell is ``d.0,`` with d in
     {0, 1} (``'0' | 1 == '1'``), checked for all lanes at once; the visible range of a row
@@ -217,10 +235,10 @@ def _read_visibility(located: _Located, source: str) -> _Visibility:
                 for buffer, (start, close) in zip(located.buffers, located.visibility_rows)]
     cells = np.frombuffer(b','.join([row for row in contents if row]) + b',', dtype=np.uint8)
     if cells.shape[0] % 4 or any((len(row) + 1) % 4 for row in contents if row):
-        return _general_visibility(located, source)
+        return _general_visibility(located, fallbacks)
     mask, template = _cell_template(cells.shape[0])
     if not np.array_equal(cells | mask, template):  # every cell '0.0,' or '1.0,'
-        return _general_visibility(located, source)
+        return _general_visibility(located, fallbacks)
     cells = cells.reshape(-1, 4)
     counts = [row.count(b'1') for row in contents]
     firsts = [row.find(b'1') // 4 if count else 0 for row, count in zip(contents, counts)]
@@ -245,13 +263,7 @@ def _prefix_end(buffer: bytes, span: Span, count: int, size: int) -> int:
     return comma if comma >= 0 else close
 
 
-def _not_plain_numbers(row: bytes) -> bool:
-    """Whether the bytes of a row hold a string, a true/false/null literal or an array."""
-    return any(char in row for char in (b'"', b'u', b'l', b'['))
-
-
-def _decode_rows(located: _Located, visibility: _Visibility, whole: bool,
-                 source: str) -> Optional[List[list]]:
+def _decode_rows(located: _Located, visibility: _Visibility, whole: bool) -> Optional[List[list]]:
     """Per row (lane-major) at least its first ``stop`` numbers (``orjson``); None when a
     prefix guess fell short. A row decoded to its end must hold ``size`` numbers."""
     spans, ends = [], []
@@ -264,29 +276,26 @@ def _decode_rows(located: _Located, visibility: _Visibility, whole: bool,
     joined = b'],['.join(spans)
     if b'"' in joined or b'u' in joined or b'l' in joined or \
             joined.count(b'[') != len(spans) - 1:  # a string, literal or nested array
-        lane = next(idx // 3 for idx, span in enumerate(spans) if _not_plain_numbers(span))
-        raise OpenLaneInputError(f'{source}: lane_lines[{lane}].xyz must be [3, n] plain numbers')
+        raise _Rejected
     try:
         decoded = orjson.loads(b'[[' + joined + b']]')
-    except orjson.JSONDecodeError as err:
-        raise OpenLaneInputError(f'{source}: lane_lines xyz: {err}') from None
-    for idx, (row, (complete, stop, size)) in enumerate(zip(decoded, ends)):
+    except orjson.JSONDecodeError:
+        raise _Rejected from None
+    for row, (complete, stop, size) in zip(decoded, ends):
         if complete and len(row) != size:
-            raise OpenLaneInputError(
-                f'{source}: lane_lines[{idx // 3}].xyz must be [3, n] with n = len(visibility) '
-                f'= {size}, got a row of {len(row)} numbers')
+            raise _Rejected
         if len(row) < stop:
             return None
     return decoded
 
 
-def _visible_xyz(located: _Located, visibility: _Visibility, source: str) -> np.ndarray:
+def _visible_xyz(located: _Located, visibility: _Visibility, fallbacks: List[str]) -> np.ndarray:
     """(3, N) points with visibility > 0 of all lanes, lane after lane (x rows of all lanes
     first, then y, then z, so that one conversion gives the array)."""
-    rows = _decode_rows(located, visibility, False, source)
+    rows = _decode_rows(located, visibility, False)
     if rows is None:
-        record_fallback('gt_prefix_guess_short')
-        rows = _decode_rows(located, visibility, True, source)
+        fallbacks.append('gt_prefix_guess_short')
+        rows = _decode_rows(located, visibility, True)
     flat: List[float] = []
     ranges = list(zip(visibility.firsts, visibility.stops))
     for axis in range(3):
@@ -298,29 +307,42 @@ def _visible_xyz(located: _Located, visibility: _Visibility, source: str) -> np.
     return points if visibility.mask is None else points[:, visibility.mask]
 
 
-def _decode(located: _Located, source: str) -> OpenLaneGTRecord:
-    """Step 2: the numbers of the located lanes."""
+def _decode(located: _Located, fallbacks: List[str]) -> OpenLaneGTRecord:
+    """Step 2: the field rules on the skeleton, then the numbers of the located lanes. The
+    typed decoders gave finite numbers of the right shapes (JSON has no NaN / inf, ``msgspec``
+    and ``orjson`` refuse out-of-range numbers), so the rest of the rules is checked here."""
+    if (intrinsic_problem(located.intrinsic) is not None
+            or rigid_problem(located.extrinsic, 'extrinsic') is not None
+            or not VALID_CATEGORY_IDS.issuperset(located.categories)):
+        raise _Rejected
     extrinsic = np.array(located.extrinsic, dtype=np.float64)
-    try:
-        categories = np.array(located.categories, dtype=np.int64)
-    except OverflowError:
-        raise OpenLaneInputError(f'{source}: a lane_lines category is out of range') from None
+    categories = np.array(located.categories, dtype=np.int64)
     if not located.categories:
         return OpenLaneGTRecord(located.file_path, extrinsic, np.zeros((3, 0)),
                                 np.zeros(0, dtype=np.int64), np.zeros(0), categories)
-    visibility = _read_visibility(located, source)
+    visibility = _read_visibility(located, fallbacks)
     if located.checked_rows:
-        for lane, (buffer, rows, size) in enumerate(zip(located.buffers, located.xyz_rows,
-                                                        visibility.sizes)):
+        for buffer, rows, size in zip(located.buffers, located.xyz_rows, visibility.sizes):
             for start, close in rows:
-                numbers = buffer.count(b',', start, close) + 1 if close > start else 0
-                if numbers != size:
-                    raise OpenLaneInputError(
-                        f'{source}: lane_lines[{lane}].xyz must be [3, n] with n = '
-                        f'len(visibility) = {size}, got a row of {numbers} numbers')
-    return OpenLaneGTRecord(located.file_path, extrinsic, _visible_xyz(located, visibility, source),
+                if (buffer.count(b',', start, close) + 1 if close > start else 0) != size:
+                    raise _Rejected
+    return OpenLaneGTRecord(located.file_path, extrinsic,
+                            _visible_xyz(located, visibility, fallbacks),
                             np.array(visibility.counts, dtype=np.int64), visibility.values,
                             categories)
+
+
+def _validated_record(annotation: OpenLaneAnnotation) -> OpenLaneGTRecord:
+    """The record of an annotation that the field rules accepted."""
+    masks = [visibility > 0 for visibility in annotation.visibility]
+    xyz = [points[:, mask] for points, mask in zip(annotation.xyz, masks)]
+    return OpenLaneGTRecord(
+        annotation.file_path, annotation.extrinsic,
+        np.concatenate([np.zeros((3, 0))] + xyz, axis=1),
+        np.array([int(mask.sum()) for mask in masks], dtype=np.int64),
+        np.concatenate([np.zeros(0)] + [vis[mask] for vis, mask in
+                                        zip(annotation.visibility, masks)]),
+        np.array(annotation.categories, dtype=np.int64))
 
 
 def read_openlane_gt(data: bytes, source: str) -> OpenLaneGTRecord:
@@ -334,13 +356,21 @@ def read_openlane_gt(data: bytes, source: str) -> OpenLaneGTRecord:
         OpenLaneGTRecord: ``file_path``, ``extrinsic`` and the visible points of all lanes.
 
     Raises:
-        OpenLaneInputError: malformed JSON, missing fields, wrong types or shapes, naming
-            ``source`` and the field (e.g. ``$.lane_lines[2].category``).
+        LaneDataError: malformed JSON or a broken field rule of
+            :mod:`..openlane_annotation`, with the message the datasets give for the file
+            (e.g. ``<source>: field "lane_lines[2].category" has unknown category 13 ...``).
     """
+    fallbacks: List[str] = []
     try:
-        located = _locate_by_scan(data)
-    except ScanDeclined:
-        record = _decode(_locate_by_msgspec(data, source), source)
-        record_fallback('gt_scanner_declined')  # only valid files get here
-        return record
-    return _decode(located, source)
+        try:
+            located = _locate_by_scan(data)
+        except ScanDeclined:
+            located = _locate_by_msgspec(data)
+            fallbacks.append('gt_scanner_declined')
+        record = _decode(located, fallbacks)
+    except _Rejected:
+        annotation = validate_openlane_annotation(decode_openlane_json(data, source), source)
+        record, fallbacks = _validated_record(annotation), ['gt_validating_path']
+    for name in fallbacks:  # only files that are read count a fallback
+        record_fallback(name)
+    return record

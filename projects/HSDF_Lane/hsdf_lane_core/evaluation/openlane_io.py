@@ -142,14 +142,6 @@ def _read_bytes(path: str, what: str) -> bytes:
         raise OpenLaneInputError(f'{what} file {path} does not exist') from None
 
 
-def _to_ground(xyz: np.ndarray, extrinsic: np.ndarray, path: str) -> np.ndarray:
-    """(3, N) Waymo-camera points -> (N, 3) ground frame (:func:`openlane_lane_to_ground`)."""
-    try:
-        return openlane_lane_to_ground(xyz, extrinsic)
-    except ValueError as err:
-        raise OpenLaneInputError(f'{path}: {err}') from None
-
-
 def read_gt_groups(path: str) -> LaneGroups:
     """Read an OpenLane GT JSON and convert its visible points to the ground frame.
 
@@ -164,10 +156,12 @@ def read_gt_groups(path: str) -> LaneGroups:
         the categories.
 
     Raises:
-        OpenLaneInputError: unreadable file, malformed JSON, missing fields, wrong shapes.
+        OpenLaneInputError: a missing file; :class:`~..input_errors.LaneDataError` for a file
+            that breaks the annotation rules (:mod:`..openlane_annotation`), with the message
+            the datasets give for it.
     """
-    record = read_openlane_gt(_read_bytes(path, 'GT'), path)
-    return LaneGroups(record.file_path, _to_ground(record.xyz, record.extrinsic, path),
+    record = read_openlane_gt(_read_bytes(path, 'GT'), path)  # extrinsic checked there
+    return LaneGroups(record.file_path, openlane_lane_to_ground(record.xyz, record.extrinsic),
                       record.counts, record.visibility, record.categories)
 
 

@@ -11,6 +11,8 @@ from typing import List, NamedTuple, Tuple
 
 import numpy as np
 
+from ..input_errors import OpenLaneInputError  # noqa: F401 (re-exported)
+
 OFFICIAL_MODE = 'official'
 BEVLANEDET_MODE = 'bevlanedet'
 EVAL_MODES = (OFFICIAL_MODE, BEVLANEDET_MODE)
@@ -19,10 +21,6 @@ EVAL_MODES = (OFFICIAL_MODE, BEVLANEDET_MODE)
 COUNT_KEYS = ('recall_tp', 'precision_tp', 'category_hits', 'gt_count', 'pred_count', 'match_count')
 #: Per-match errors.
 ERROR_KEYS = ('x_error_close', 'x_error_far', 'z_error_close', 'z_error_far')
-
-
-class OpenLaneInputError(ValueError):
-    """Input that the evaluation cannot score (bad shape, NaN/inf, unreadable JSON ...)."""
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,9 @@ from mmengine.logging import print_log
 
 from ...registry import METRICS
 from ..functional import (APOLLO_PROB_THRESHOLDS, OpenLaneAccumulator,
-                          evaluate_apollo_frame_thresholds, frame_key, summarize_apollo)
+                          evaluate_apollo_frame_thresholds, frame_key, summarize_apollo,
+                          take_counts)
+from .fast_path_report import log_fast_path_counts
 from .sample_fields import (as_sample_dict, gt_lanes, lane_points, lane_vector, sample_field,
                             sample_name)
 
@@ -23,7 +25,8 @@ class ApolloLaneMetric(BaseMetric):
     interpolated P(R) curve, and reports F1, recall, precision and the x/z errors at the
     threshold with the highest F. Frames are deduplicated by ``file_path``. Only the lane
     lines carried by ``pred_lanes_3d`` / ``gt_lanes_3d`` are scored (Gen-LaneNet also scores
-    centre lines, which this model does not predict).
+    centre lines, which this model does not predict). The evaluation core's fast-path
+    counters are logged once per evaluation (``docs/evaluation.md``, "Fast-path report").
 
     Args:
         thresholds (Sequence[float], optional): probability thresholds; defaults to
@@ -63,7 +66,8 @@ class ApolloLaneMetric(BaseMetric):
                                                              scores,
                                                              self.thresholds,
                                                              frame_name=name)
-            self.results.append(dict(key=frame_key(name), results=per_threshold))
+            self.results.append(
+                dict(key=frame_key(name), results=per_threshold, counts=take_counts()))
 
     def compute_metrics(self, results: list) -> Dict[str, float]:
         """AP and the best-F metrics of the unique frames.
@@ -74,12 +78,13 @@ class ApolloLaneMetric(BaseMetric):
         """
         unique = OrderedDict()
         for item in results:
-            unique.setdefault(item['key'], item['results'])
+            unique.setdefault(item['key'], item)
         if len(unique) < len(results):
             print_log(f'ApolloLaneMetric: dropped {len(results) - len(unique)} repeated frames',
                       logger='current')
+        log_fast_path_counts('ApolloLaneMetric', (item['counts'] for item in unique.values()))
         accumulators = [OpenLaneAccumulator() for _ in self.thresholds]
-        for per_threshold in unique.values():
-            for accumulator, result in zip(accumulators, per_threshold):
+        for item in unique.values():
+            for accumulator, result in zip(accumulators, item['results']):
                 accumulator.add(result)
         return summarize_apollo(accumulators, self.thresholds)

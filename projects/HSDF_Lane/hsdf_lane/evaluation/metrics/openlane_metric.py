@@ -11,7 +11,9 @@ from mmengine.logging import print_log
 
 from ...registry import METRICS
 from ..functional import (OFFICIAL_MODE, OpenLaneAccumulator, check_eval_mode, evaluate_frame,
-                          frame_key, json_path, load_gt_frame, read_frame_list, write_pred_frame)
+                          frame_key, json_path, load_gt_frame, read_frame_list, take_counts,
+                          write_pred_frame)
+from .fast_path_report import log_fast_path_counts
 from .sample_fields import (as_sample_dict, count_unseen_frames, gt_lanes, lane_points,
                             lane_vector, sample_field, sample_name, skipped_frame_names)
 
@@ -25,7 +27,9 @@ class OpenLaneMetric(BaseMetric):
     sums and per-match errors travel to rank 0, keyed by ``file_path``. :meth:`compute_metrics`
     drops repeated frames (the padding of distributed samplers), then aggregates exactly like
     one process: counts are summed and the errors averaged over matched pairs, so the result
-    does not depend on the world size.
+    does not depend on the world size. The evaluation core's fast-path counters (what
+    ``tools/eval_openlane.py`` prints) are logged once per evaluation, with a warning when a
+    fast path declined an input (``docs/evaluation.md``, "Fast-path report").
 
     Args:
         mode (str): ``'official'`` (default) or ``'bevlanedet'``.
@@ -142,7 +146,10 @@ class OpenLaneMetric(BaseMetric):
                                     mode=self.mode,
                                     frame_name=name)
             self.results.append(
-                dict(key=frame_key(name), result=result, skipped=skipped_frame_names(sample)))
+                dict(key=frame_key(name),
+                     result=result,
+                     counts=take_counts(),
+                     skipped=skipped_frame_names(sample)))
 
     def _unique(self, results: list) -> list:
         unique = OrderedDict()
@@ -176,6 +183,7 @@ class OpenLaneMetric(BaseMetric):
                 f'{self.outfile_prefix}',
                 logger='current')
             return {}
+        log_fast_path_counts('OpenLaneMetric', (item['counts'] for item in results))
         metrics = self._summary('', results)
         self._check_scenario_lists()
         unevaluated = []
