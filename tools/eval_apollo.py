@@ -48,8 +48,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--pred-file', required=True, help='prediction JSONL')
     parser.add_argument('--workers',
                         type=int,
-                        default=1,
-                        help='worker processes (1: evaluate in this process)')
+                        default=0,
+                        help='worker processes: 0 (default) evaluates in this process, N >= 1 '
+                        'starts N worker processes')
     parser.add_argument('--allow-missing',
                         action='store_true',
                         help='score only the predicted frames when some GT frames have no '

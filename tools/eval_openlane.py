@@ -60,8 +60,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                         'HSDF-Lane variant of their papers')
     parser.add_argument('--workers',
                         type=int,
-                        default=1,
-                        help='worker processes (1: evaluate in this process)')
+                        default=0,
+                        help='worker processes: 0 (default) evaluates in this process, N >= 1 '
+                        'starts N worker processes')
     parser.add_argument('--chunk-size',
                         type=int,
                         default=32,

@@ -106,7 +106,7 @@ def test_missing_extra_and_mismatched_predictions_are_named(dataset):
         evaluate_openlane_dirs(gt_dir, pred_dir, str(dataset / 'list.txt'), progress=False)
 
 
-@pytest.mark.parametrize('workers', [1, 2])
+@pytest.mark.parametrize('workers', [0, 2])  # 0: in this process
 def test_errors_name_the_first_bad_frame_of_a_chunk(dataset, workers):
     duplicate_end = np.array([[1.0, 50.0, -2.0], [1.0, 60.0, -2.0], [1.0, 60.0, -2.0]])
     write_pred_frame(str(dataset / 'pred'), FRAMES[0], [duplicate_end], [1])

@@ -97,8 +97,8 @@ def test_batches_of_frames_match_the_kit(fixture_root, official, batch_size):
             assert_frame_parity(result, frame, frame['file_path'])
 
 
-@pytest.mark.parametrize('list_name,workers', [('test_list', 1), ('test_list', 2), ('curve', 1),
-                                               ('up_down', 2)])
+@pytest.mark.parametrize('list_name,workers', [('test_list', 0), ('test_list', 1), ('test_list', 2),
+                                               ('curve', 0), ('up_down', 2)])
 def test_cli_matches_the_kit(fixture_root, official, tmp_path, list_name, workers):
     results, _ = official
     reference = results[list_name]

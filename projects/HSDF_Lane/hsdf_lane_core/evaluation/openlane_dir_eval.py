@@ -44,6 +44,20 @@ def _name_some(items: Sequence[str]) -> str:
     return shown + (f' ... ({len(items)} in total)' if len(items) > _MAX_LISTED else '')
 
 
+def _selection_hint(gt_dir: str, pred_dir: str, pred_files: Sequence[str]) -> str:
+    """How to evaluate one split of a GT root that holds several (e.g. training and validation):
+    a list file (the synthetic generator writes ``<root>/lane3d_1000/test/<split>.txt``) or the
+    split folders as the roots."""
+    splits = sorted({path.split('/')[0] for path in pred_files if '/' in path})
+    split = splits[0] if len(splits) == 1 else 'validation'
+    split_list = osp.join(gt_dir, 'test', f'{split}.txt')
+    listed = split_list if osp.isfile(split_list) else \
+        f'LIST (one {split}/<segment>/<timestamp>.jpg per line)'
+    return (f' (without --test-list every GT JSON under {gt_dir} is evaluated; to evaluate the '
+            f'{split} frames only pass --test-list {listed}, or the split folders as the roots: '
+            f'--gt-dir {osp.join(gt_dir, split)} --pred-dir {osp.join(pred_dir, split)})')
+
+
 def plan_dir_eval(gt_dir: str, pred_dir: str, test_list: Optional[str] = None) -> DirEvalPlan:
     """Check that GT and predictions cover the frames to evaluate.
 
@@ -76,13 +90,10 @@ def plan_dir_eval(gt_dir: str, pred_dir: str, test_list: Optional[str] = None) -
     present = set(pred_files)
     missing = [f for f in frames if f not in present]
     if missing:
-        hint = '' if test_list is not None else (
-            ' (without --test-list every GT JSON under the GT root is evaluated: pass the '
-            'split folder, e.g. <root>/validation, as the GT root or a list file to select '
-            'the frames)')
+        hint = '' if test_list is not None else _selection_hint(gt_dir, pred_dir, pred_files)
         raise OpenLaneInputError(f'predictions are missing for {len(missing)} of '
-                                 f'{len(frames)} frames under {pred_dir}: '
-                                 f'{_name_some(missing)}{hint}')
+                                 f'{len(frames)} frames under {pred_dir}{hint}: '
+                                 f'{_name_some(missing)}')
     extra = [f for f in pred_files if f not in wanted]
     if extra and test_list is None:
         raise OpenLaneInputError(f'{len(extra)} prediction files under {pred_dir} have no GT '
@@ -153,7 +164,7 @@ def evaluate_openlane_dirs(
     pred_dir: str,
     test_list: Optional[str] = None,
     mode: str = OFFICIAL_MODE,
-    workers: int = 1,
+    workers: int = 0,
     chunk_size: int = 32,
     progress: bool = True,
     on_frame: Optional[Callable[[str, OpenLaneFrameResult],
@@ -161,7 +172,7 @@ def evaluate_openlane_dirs(
     """Evaluate predictions in ``pred_dir`` against ``gt_dir`` (the official kit's
     ``bench_one_submit``), streaming frames through ``workers`` processes.
 
-    With several workers the pool is forked first, so that the workers start while this
+    With workers the pool is forked first, so that the workers start while this
     process plans the evaluation; they read, decode and score whole chunks and send back the
     chunk's compact :class:`FrameBatchResult`, which this process adds in list order.
 
@@ -170,9 +181,10 @@ def evaluate_openlane_dirs(
         pred_dir (str): prediction root.
         test_list (str, optional): OpenLane list file; all GT files when None.
         mode (str): ``'official'`` (default) or ``'bevlanedet'``.
-        workers (int): worker processes; 1 evaluates in this process.
+        workers (int): worker processes; 0 (the default) evaluates in this process, N >= 1
+            starts N worker processes (the rule of every tool, docs/evaluation.md).
         chunk_size (int): frames read and scored together (a task of a worker); with
-            several workers at most 1 / (4 x workers) of the frames.
+            workers at most 1 / (4 x workers) of the frames.
         progress (bool): show an mmengine progress bar on stderr.
         on_frame (callable, optional): called as ``on_frame(frame, result)`` in list order.
 
@@ -181,15 +193,16 @@ def evaluate_openlane_dirs(
         evaluation plan (frames, ignored prediction files, fast-path counts).
     """
     check_eval_mode(mode)
-    if workers < 1 or chunk_size < 1:
-        raise ValueError(f'workers and chunk_size must be >= 1, got {workers}, {chunk_size}')
+    if workers < 0 or chunk_size < 1:
+        raise ValueError(f'workers must be >= 0 (0: in this process) and chunk_size >= 1, got '
+                         f'{workers}, {chunk_size}')
     take_counts()  # counts of earlier work in this process (or its forks) are not this run's
-    pool = _start_pool(workers) if workers > 1 else None
+    pool = _start_pool(workers) if workers > 0 else None
     bar = None
     counts: Tuple[Dict[str, int], Dict[str, int]] = ({}, {})
     try:
         plan = plan_dir_eval(gt_dir, pred_dir, test_list)
-        if workers > 1:  # a few chunks per worker, so that the workers finish together
+        if workers > 0:  # a few chunks per worker, so that the workers finish together
             balanced = math.ceil(len(plan.frames) / (workers * _CHUNKS_PER_WORKER))
             chunk_size = max(1, min(chunk_size, balanced))
         chunks = list(iter_chunks(plan.frames, chunk_size))
