@@ -4,20 +4,13 @@ _base_ = ['./openlane-1000.py']
 dataset_type = 'ApolloLaneDataset'
 data_root = 'data/apollo/'
 apollo_split = 'standard'
-# The OpenLane pipeline without its 3 m lane-length filter (min_lane_length=0): neither the paper
-# nor the official Apollo pipeline drops short lanes.
+# The OpenLane training pipeline without its 3 m lane-length filter (min_lane_length=0):
+# neither the paper nor the official Apollo pipeline drops short lanes. mmengine replaces lists
+# instead of merging them, so the base's list is copied with that one value changed (_base_ is
+# the merged base config while this file runs).
 train_pipeline = [
-    dict(type='LoadLaneImageFromFile', backend_args={{_base_.backend_args}}),
-    dict(type='LoadLaneHeightMap', bev_grid={{_base_.bev_grid}},
-         backend_args={{_base_.backend_args}}),
-    dict(type='LaneResize', size={{_base_.input_size}}),
-    dict(type='LanePhotoMetricAug', motion_blur_prob=0.2, brightness_contrast_prob=0.5,
-         color_jitter_prob=0.1),
-    dict(type='GenerateBEVLaneTargets', bev_grid={{_base_.bev_grid}}, heatmap_sigma=2.0,
-         heatmap_radius=6, min_lane_length=0.0),
-    dict(type='GenerateImageLaneTargets', output_size={{_base_.image_target_size}},
-         thickness=3),
-    dict(type='PackLaneInputs')
+    dict(step, min_lane_length=0.0) if step['type'] == 'GenerateBEVLaneTargets' else step
+    for step in _base_.train_pipeline
 ]
 train_dataloader = dict(
     dataset=dict(_delete_=True, type=dataset_type, data_root=data_root, split=apollo_split,
