@@ -11,6 +11,7 @@ from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import SyntheticSceneConfig
 from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.scene_config import (apply_overrides,
                                                                           config_from_overrides,
                                                                           parse_override)
+from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.textures import segment_assets
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__)))))
 _SPEC = importlib.util.spec_from_file_location(
     'create_synthetic_openlane', osp.join(REPO_ROOT, 'tools', 'create_synthetic_openlane.py'))
@@ -46,6 +47,10 @@ def test_overrides_coerce_types_and_reach_into_dicts():
     ('curb_probability=1.5', 'curb_probability must be in \\[0, 1\\]'),
     ('weather_ranges.night.foo=(1,2)', 'not a parameter of that weather'),
     ('separator_categories={1: -1.0}', 'separator_categories must map choices'),
+    ('hill_harmonic_range=(3,3)', 'hill_harmonic_range must be .* 1 <= low < high'),
+    ('repair_patch_spacing=0.0', 'repair_patch_spacing must be > 0'),
+    ("sensor_noise={'day': 2.0}", "sensor_noise must give every weather kind .*missing: \\['dusk'"),
+    ('tree_radius_range=(4,1)', 'tree_radius_range must be a \\(low, high\\) pair'),
 ])
 def test_bad_overrides_name_the_field(override, message):
     with pytest.raises(ValueError, match=message):
@@ -97,3 +102,24 @@ def test_cli_generates_with_overrides(tmp_path):
         night = handle.read().splitlines()
     with open(osp.join(out, 'lane3d_1000', 'test', 'validation.txt')) as handle:
         assert handle.read().splitlines() == night and len(night) == 2
+
+
+def _assets(*overrides):
+    """The render assets of one sunny segment with ``overrides`` (textures.py)."""
+    config = config_from_overrides(["weather_probabilities={'day': 1.0}", *overrides])
+    return segment_assets(sample_segment(2, 'training', 1, config, SMALL))
+
+
+def test_texture_ranges_reach_the_render_assets():
+    default = _assets()
+    assert default['coarse'][..., 1].min() < 0.9  # cast shadows of trees and poles
+    unshaded = _assets('tree_density_range=(0,0)', 'pole_density_range=(0,0)')
+    assert np.all(unshaded['coarse'][..., 1] == 1.0)
+    # twice the sensor sigma: the same draws, twice the noise (scaling by 2 is exact)
+    louder = _assets('sensor_noise.day=4.0')
+    np.testing.assert_array_equal(louder['noise'], 2 * default['noise'])
+    assert default['noise'].std() == pytest.approx(2.0, rel=0.05)
+    flat = _assets('hill_weight_range=(1,1)', 'hill_count=1', 'hill_harmonic_range=(5,6)',
+                   'treeline_amplitude_range=(0,0)')
+    spectrum = np.abs(np.fft.rfft(flat['hills']))
+    assert np.argmax(spectrum[1:]) + 1 == 5  # one skyline component, 5 cycles per circle

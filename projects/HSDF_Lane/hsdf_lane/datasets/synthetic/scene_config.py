@@ -146,6 +146,34 @@ class SyntheticSceneConfig:
     texture_strength_range: Range = (0.06, 0.14)
     patch_strength_range: Range = (0.03, 0.12)
     horizon_hills_range: Range = (0.01, 0.06)
+    # --- render assets of a segment (textures.py): surface raster, cast shadows, sky, skyline
+    albedo_blob_size: float = 12.0  # along the road, of the coarse albedo variation (m)
+    albedo_blob_width: float = 3.0  # across the road (m)
+    albedo_detail_size: float = 3.0  # the finer octave: along (m)
+    albedo_detail_width: float = 1.0  # and across (m)
+    repair_patch_spacing: float = 60.0  # road length per repair patch (Poisson mean) (m)
+    repair_patch_half_length_range: Range = (1.0, 6.0)
+    repair_patch_half_width_range: Range = (0.5, 2.0)
+    repair_patch_albedo_range: Range = (-0.12, 0.08)  # added to the albedo variation
+    tyre_track_offset: float = 0.85  # either side of each lane centre (m)
+    tyre_track_width: float = 0.35  # Gaussian half-width (m)
+    tyre_track_albedo_range: Range = (-0.07, 0.04)  # one draw per segment (darker or polished)
+    shadow_reach_range: Range = (0.5, 2.5)  # shadow length / object radius (low sun: long)
+    tree_density_range: Range = (0.0, 8.0)  # trees per 100 m on each side (Poisson mean)
+    tree_offset_range: Range = (0.5, 7.0)  # from the paved edge outwards (m)
+    tree_radius_range: Range = (1.5, 4.5)  # crown radius (m)
+    pole_density_range: Range = (0.0, 3.0)  # poles per 100 m on each side (Poisson mean)
+    pole_offset_range: Range = (0.3, 2.0)  # from the paved edge outwards (m)
+    pole_shadow_length_range: Range = (6.0, 16.0)  # (m)
+    pole_shadow_width: float = 0.25  # (m)
+    shadow_blur: float = 0.3  # Gaussian sigma of the shadow edges (m)
+    cloud_cover_range: Range = (0.0, 1.0)  # day and dusk skies
+    hill_count: int = 4  # sine components of the distant skyline
+    hill_harmonic_range: Tuple[int, int] = (2, 12)  # cycles per circle, half-open
+    hill_weight_range: Range = (0.3, 1.0)  # relative amplitude of each component
+    treeline_amplitude_range: Range = (0.0, 0.006)  # skyline roughness (rad)
+    sensor_noise: Dict[str, float] = field(  # grey-level sigma of the sensor noise per weather
+        default_factory=lambda: dict(day=2.0, dusk=3.0, night=5.0, fog=2.0, rain=3.5))
 
     def __post_init__(self) -> None:
         self.validate()
@@ -164,9 +192,24 @@ class SyntheticSceneConfig:
         for kind, ranges in self.weather_ranges.items():
             for name, value in ranges.items():
                 _check_range(f'weather_ranges.{kind}.{name}', value)
-        if self.frames_per_segment < 1:
-            raise ValueError(f'SyntheticSceneConfig.frames_per_segment must be >= 1, got '
-                             f'{self.frames_per_segment}')
+        for name in ('frames_per_segment', 'hill_count'):
+            if getattr(self, name) < 1:
+                raise ValueError(f'SyntheticSceneConfig.{name} must be >= 1, got '
+                                 f'{getattr(self, name)}')
+        for name in ('albedo_blob_size', 'albedo_blob_width', 'albedo_detail_size',
+                     'albedo_detail_width', 'repair_patch_spacing', 'tyre_track_width',
+                     'pole_shadow_width', 'shadow_blur'):
+            if not getattr(self, name) > 0:
+                raise ValueError(f'SyntheticSceneConfig.{name} must be > 0, got '
+                                 f'{getattr(self, name)}')
+        low, high = self.hill_harmonic_range
+        if not 1 <= low < high:  # numpy's integers(low, high) needs low < high
+            raise ValueError(f'SyntheticSceneConfig.hill_harmonic_range must be (low, high) with '
+                             f'1 <= low < high (half-open), got {self.hill_harmonic_range}')
+        missing = sorted(set(self.weather_ranges) - set(self.sensor_noise))
+        if missing or any(not sigma >= 0 for sigma in self.sensor_noise.values()):
+            raise ValueError(f'SyntheticSceneConfig.sensor_noise must give every weather kind '
+                             f'a sigma >= 0 (missing: {missing}), got {self.sensor_noise}')
 
 
 def _check_range(name: str, value: Any) -> None:
