@@ -25,7 +25,7 @@ that load from other processes spreads over all of them.
 
 Example::
 
-    python tools/benchmarks/benchmark_openlane_eval.py --frames 200 1000 --workers 1 2 \\
+    python tools/benchmarks/benchmark_openlane_eval.py --frames 200 1000 --workers 0 2 \\
         --repeats 5 --kit <OpenLane checkout>/eval/LANE_evaluation/lane3d
 """
 import argparse
@@ -309,6 +309,14 @@ def time_settings(root: str, settings: list, repeats: int) -> list:
     return timings
 
 
+def workers_label(workers: int, baseline: bool = False) -> str:
+    """``in-process`` for ``--workers 0`` (this checkout's rule), else ``N worker(s)``; a
+    baseline's value is printed as given (``--baseline-workers``)."""
+    if workers == 0 and not baseline:
+        return 'in-process'
+    return f'{workers} worker{"s" * (workers != 1)}'
+
+
 def _row(num_frames: int, size: float, label: str, timing: dict, kit: KitFigure) -> str:
     low, high = kit.seconds
     speed = (f'{low / timing["best"]:>6.1f}x' if low == high else
@@ -326,7 +334,8 @@ def bench_set(args, work_dir: str, num_frames: int) -> list:
     size = _gt_megabytes(root)
     ours = osp.join(REPO_ROOT, 'tools', 'eval_openlane.py')
     settings = [(workers, ours) for workers in args.workers]
-    settings += [(w, args.baseline) for w in args.workers] if args.baseline else []
+    if args.baseline:
+        settings += [(w, args.baseline) for w in (args.baseline_workers or args.workers)]
     timings, reference = {}, None
     for setting, timing in zip(settings, time_settings(root, settings, args.repeats)):
         metrics = {key: timing['metrics'][key] for key in KIT_KEYS + ('frames', )}
@@ -339,7 +348,7 @@ def bench_set(args, work_dir: str, num_frames: int) -> list:
            if args.kit else quoted_kit(num_frames))
     rows = [
         _row(num_frames, size, ('baseline ' if script != ours else '') +
-             f'{workers} worker{"s" * (workers > 1)}', timing, kit)
+             workers_label(workers, script != ours), timing, kit)
         for (workers, script), timing in timings.items()
     ]
     branches = timings[settings[0]]['metrics'].get('branches', {})
@@ -353,7 +362,12 @@ def bench_set(args, work_dir: str, num_frames: int) -> list:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--frames', type=int, nargs='+', default=[200, 1000])
-    parser.add_argument('--workers', type=int, nargs='+', default=[1, 2])
+    parser.add_argument('--workers', type=int, nargs='+', default=[0, 2],
+                        help='eval_openlane.py --workers values: 0 = in one process, '
+                        'N >= 1 = N worker processes')
+    parser.add_argument('--baseline-workers', type=int, nargs='+',
+                        help='--workers values for the --baseline checkout (default: those of '
+                        '--workers; checkouts before the one-rule change ran in-process at 1)')
     parser.add_argument('--repeats', type=int, default=5, help='timed runs per setting')
     parser.add_argument('--kit', help="the official kit's lane3d folder (eval_3D_lane.py)")
     parser.add_argument('--kit-repeats', type=int, default=1, help='timed runs of the kit')
