@@ -22,6 +22,7 @@ code leaves PyTorch's default uniform bias init.
 """
 from typing import Dict, Iterable, Mapping, Optional, Sequence
 
+import torch
 import torch.nn.functional as F
 from mmcv.cnn import ConvModule
 from mmengine.model import kaiming_init
@@ -157,9 +158,12 @@ class LaneResidualBlock(nn.Module):
         weight = first.conv.weight  # (mid, in, 3, 3)
         mid = weight.shape[0]
         batch, _, height, width = x.shape
-        taps = F.conv2d(x, weight.permute(2, 3, 0, 1).reshape(9 * mid, -1, 1, 1))
-        taps = F.pad(taps, (1, 1, 1, 1)).view(batch, 3, 3, mid, height + 2, width + 2)
-        upsampled = x.new_empty(batch, mid, height, 2, width, 2)
+        # (B, H, W, C) rows: free for the channels-last BEV feature of the transformer
+        rows = x.permute(0, 2, 3, 1).reshape(batch * height * width, -1)
+        taps = torch.mm(rows, weight.permute(1, 2, 3, 0).reshape(-1, 9 * mid))
+        taps = F.pad(taps.view(batch, height, width, 9 * mid), (0, 0, 1, 1, 1, 1))
+        taps = taps.view(batch, height + 2, width + 2, 3, 3, mid)
+        upsampled = x.new_empty(batch, height, 2, width, 2, mid)
         for row_phase in (0, 1):
             for col_phase in (0, 1):
                 total = None
@@ -168,10 +172,11 @@ class LaneResidualBlock(nn.Module):
                     top = (row_phase + dy - 1) // 2 + 1
                     for dx in range(3):
                         left = (col_phase + dx - 1) // 2 + 1
-                        tap = taps[:, dy, dx, :, top:top + height, left:left + width]
+                        tap = taps[:, top:top + height, left:left + width, dy, dx]
                         total = tap.clone() if total is None else total.add_(tap)
-                upsampled[:, :, :, row_phase, :, col_phase] = total
-        upsampled = upsampled.view(batch, mid, 2 * height, 2 * width)
+                upsampled[:, :, row_phase, :, col_phase] = total
+        # (B, mid, 2H, 2W) as a channels-last view
+        upsampled = upsampled.view(batch, 2 * height, 2 * width, mid).permute(0, 3, 1, 2)
         if first.conv.bias is not None:
             upsampled = upsampled + first.conv.bias.view(1, -1, 1, 1)
         if first.with_norm:
@@ -183,7 +188,13 @@ class LaneResidualBlock(nn.Module):
             body = second.norm(body)
         if second.with_activation:
             body = second.activate(body)
-        return self.relu(body + self.shortcut(x))
+        if isinstance(self.shortcut, nn.Identity):
+            shortcut = x
+        else:
+            conv = self.shortcut
+            shortcut = F.linear(rows, conv.weight.flatten(1), conv.bias)  # the 1x1 conv
+            shortcut = shortcut.view(batch, height, width, -1).permute(0, 3, 1, 2)
+        return self.relu(body + shortcut).contiguous()
 
 
 class LaneMultiBranchHead(nn.Module):

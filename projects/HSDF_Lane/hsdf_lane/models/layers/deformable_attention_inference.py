@@ -4,16 +4,22 @@
 On CPU, mmcv runs ``multi_scale_deformable_attn_pytorch``: one ``grid_sample`` per level into a
 (B * heads, C_h, queries, points) tensor, a stack, a product with the attention weights and a
 sum. For the BEV self-attention of the base model that intermediate holds 8 x 128 x 9600 x 8
-floats (315 MB) per layer. :func:`deformable_attention_inference` computes the same
+floats (315 MB) per layer. :func:`deformable_attention_core` computes the same
 ``sum_{l, p} a_{l, p} * bilinear(value_l, loc_{l, p})`` as one weighted gather of value rows
-over the 4 bilinear taps of every (level, point) (:func:`gather_taps`), which is several times
-faster on CPU and equal up to float rounding (docs/deployment.md "Exact inference path"). CUDA
-tensors keep mmcv's CUDA kernel (the module itself is called).
+over the 4 bilinear taps of every (level, point) (:func:`gather_taps`), reading the projected
+values in their (B, S, heads, C_h) layout and writing (B, Q, heads * C_h) directly, without
+permuted copies. It is several times faster on CPU and equal up to float rounding
+(docs/deployment.md "Exact inference path").
+
+The attention is split in two so that a layer can run query chunk by query chunk
+(:meth:`HeightGuidedTransformerLayer.forward`): :func:`project_values` once for all values,
+then :func:`attend` per chunk of queries. CUDA tensors keep mmcv's CUDA kernel.
 """
 from typing import Optional
 
 import torch
 from mmcv.ops import MultiScaleDeformableAttention
+from mmcv.ops.multi_scale_deform_attn import MultiScaleDeformableAttnFunction
 from torch import Tensor
 
 from ..utils.bilinear_taps import bilinear_taps, gather_taps
@@ -40,25 +46,65 @@ def deformable_attention_core(value: Tensor, spatial_shapes: Tensor, level_start
         raise ValueError(f'deformable_attention_core: attention_weights '
                          f'{tuple(attention_weights.shape)} must match sampling_locations '
                          f'{tuple(sampling_locations.shape)} without its last dimension')
-    # (B, heads, Q, L, P, ...): one bag per (batch, head, query)
-    locations = sampling_locations.permute(0, 2, 1, 3, 4, 5)
-    weights = attention_weights.permute(0, 2, 1, 3, 4)
-    bag_base = torch.arange(batch * num_heads, device=value.device).view(
-        batch, num_heads, 1, 1) * num_value
+    # table row of (b, s, h) in the contiguous (B, S, heads, C_h) values: (b * S + s) * heads + h
+    row_base = (torch.arange(batch, device=value.device).view(batch, 1, 1, 1) * num_value
+                * num_heads + torch.arange(num_heads, device=value.device).view(1, 1, -1, 1))
     indices, tap_weights = [], []
     for level, (level_h, level_w) in enumerate(spatial_shapes.tolist()):
         # grid_sample's grid is 2 * loc - 1 (align_corners=False), as in mmcv
-        index, weight = bilinear_taps(2 * locations[:, :, :, level].float() - 1,
-                                      (level_h, level_w))
+        index, weight = bilinear_taps(2 * sampling_locations[:, :, :, level].float() - 1,
+                                      (level_h, level_w))  # (B, Q, heads, P, 4)
         start = int(level_start_index[level])
-        indices.append(index + (bag_base + start)[..., None])  # (B, heads, Q, P, 4)
-        tap_weights.append(weight * weights[:, :, :, level, :, None].float())
-    index = torch.stack(indices, 3).reshape(batch * num_heads * num_query, -1)
-    weight = torch.stack(tap_weights, 3).reshape(batch * num_heads * num_query, -1)
-    table = value.float().permute(0, 2, 1, 3).reshape(batch * num_heads * num_value, head_dims)
-    output = gather_taps(table, index, weight)  # (B * heads * Q, C_h)
-    return output.view(batch, num_heads, num_query, head_dims).permute(0, 2, 1, 3).reshape(
-        batch, num_query, num_heads * head_dims)
+        indices.append((index + start) * num_heads + row_base[..., None])
+        tap_weights.append(weight * attention_weights[:, :, :, level, :, None].float())
+    index = torch.stack(indices, 3).view(batch * num_query * num_heads, -1)
+    weight = torch.stack(tap_weights, 3).view(batch * num_query * num_heads, -1)
+    table = value.float().reshape(batch * num_value * num_heads, head_dims)
+    output = gather_taps(table, index, weight)  # (B * Q * heads, C_h)
+    return output.view(batch, num_query, num_heads * head_dims)
+
+
+def project_values(attn: MultiScaleDeformableAttention, value: Tensor) -> Tensor:
+    """``value_proj`` of all values, as (B, S, heads, C_h) for :func:`attend`."""
+    batch, num_value, _ = value.shape
+    return attn.value_proj(value).view(batch, num_value, attn.num_heads, -1)
+
+
+def attend(attn: MultiScaleDeformableAttention, query: Tensor, value: Tensor,
+           reference_points: Tensor, spatial_shapes: Tensor,
+           level_start_index: Tensor) -> Tensor:
+    """``output_proj(attention)`` of mmcv's forward for a chunk of queries (no residual).
+
+    Args:
+        attn (MultiScaleDeformableAttention): the ``batch_first`` module.
+        query (Tensor): (B, Q, C) queries with their positional encoding already added.
+        value (Tensor): (B, S, heads, C_h) from :func:`project_values`.
+        reference_points (Tensor): (B, Q, L, 2) normalised reference points.
+        spatial_shapes (Tensor): (L, 2) long (h_l, w_l).
+        level_start_index (Tensor): (L,) long.
+
+    Returns:
+        Tensor: (B, Q, C) before dropout and residual.
+    """
+    if not attn.batch_first or reference_points.shape[-1] != 2:
+        raise ValueError('deformable attention inference: needs batch_first=True and (x, y) '
+                         'reference points')
+    batch, num_query, _ = query.shape
+    heads, levels, points = attn.num_heads, attn.num_levels, attn.num_points
+    offsets = attn.sampling_offsets(query).view(batch, num_query, heads, levels, points, 2)
+    weights = attn.attention_weights(query).view(batch, num_query, heads, levels * points)
+    weights = weights.softmax(-1).view(batch, num_query, heads, levels, points)
+    normalizer = torch.stack((spatial_shapes[..., 1], spatial_shapes[..., 0]), -1)
+    locations = (reference_points[:, :, None, :, None, :]
+                 + offsets / normalizer[None, None, None, :, None, :])
+    if value.is_cuda:
+        output = MultiScaleDeformableAttnFunction.apply(value, spatial_shapes,
+                                                        level_start_index, locations, weights,
+                                                        attn.im2col_step)
+    else:
+        output = deformable_attention_core(value, spatial_shapes, level_start_index, locations,
+                                           weights)
+    return attn.output_proj(output.to(query.dtype))
 
 
 def deformable_attention_inference(attn: MultiScaleDeformableAttention,
@@ -69,7 +115,7 @@ def deformable_attention_inference(attn: MultiScaleDeformableAttention,
                                    spatial_shapes: Tensor,
                                    level_start_index: Tensor,
                                    query_pos: Optional[Tensor] = None) -> Tensor:
-    """The forward of a ``batch_first`` mmcv deformable attention with the gather core.
+    """The whole forward of a ``batch_first`` mmcv deformable attention with the gather core.
 
     Args:
         attn (MultiScaleDeformableAttention): the module (its projections are used).
@@ -85,25 +131,12 @@ def deformable_attention_inference(attn: MultiScaleDeformableAttention,
     Returns:
         Tensor: (B, Q, C) ``identity + dropout(output_proj(attention))``.
     """
-    if value.is_cuda or not attn.batch_first or reference_points.shape[-1] != 2:
-        return attn(query=query, value=value, identity=identity, query_pos=query_pos,
-                    reference_points=reference_points, spatial_shapes=spatial_shapes,
-                    level_start_index=level_start_index)
-    if query_pos is not None:
-        query = query + query_pos
-    batch, num_query, _ = query.shape
     num_value = value.shape[1]
     if int((spatial_shapes[:, 0] * spatial_shapes[:, 1]).sum()) != num_value:
         raise ValueError(f'deformable_attention_inference: spatial_shapes '
                          f'{spatial_shapes.tolist()} do not add up to the {num_value} values')
-    heads, levels, points = attn.num_heads, attn.num_levels, attn.num_points
-    value = attn.value_proj(value).view(batch, num_value, heads, -1)
-    offsets = attn.sampling_offsets(query).view(batch, num_query, heads, levels, points, 2)
-    weights = attn.attention_weights(query).view(batch, num_query, heads, levels * points)
-    weights = weights.softmax(-1).view(batch, num_query, heads, levels, points)
-    normalizer = torch.stack((spatial_shapes[..., 1], spatial_shapes[..., 0]), -1)
-    locations = (reference_points[:, :, None, :, None, :]
-                 + offsets / normalizer[None, None, None, :, None, :])
-    output = deformable_attention_core(value, spatial_shapes, level_start_index, locations,
-                                       weights)
-    return attn.dropout(attn.output_proj(output)) + identity
+    if query_pos is not None:
+        query = query + query_pos
+    output = attend(attn, query, project_values(attn, value), reference_points,
+                    spatial_shapes, level_start_index)
+    return attn.dropout(output) + identity

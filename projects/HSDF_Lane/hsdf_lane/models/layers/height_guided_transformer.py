@@ -114,7 +114,8 @@ class HeightGuidedTransformer(BaseModule):
             hsdf_feat (Tensor, optional): (B, C, H, W) rendered HSDF feature, required when
                 ``query_content='embedding+hsdf'``.
             inference (bool): eval-mode path of the layers (the gather-based deformable
-                attention core on CPU, equal up to float rounding). Defaults to False.
+                attention core on CPU, query chunks; equal up to float rounding), returning
+                the BEV feature as a channels-last view. Defaults to False.
 
         Returns:
             Tensor: (B, C, H, W) BEV feature.
@@ -148,6 +149,10 @@ class HeightGuidedTransformer(BaseModule):
                           img_spatial_shapes=img_spatial_shapes,
                           img_level_start_index=img_level_start_index,
                           inference=inference)
+        if inference:
+            # eval only: the channels-last view, without a copy (the lane head's inference path
+            # reads it as (B, H, W, C) rows)
+            return query.view(batch_size, num_rows, num_cols, self.embed_dims).permute(0, 3, 1, 2)
         # contiguous (B, C, H, W): a permuted view is channels-last, which runs the lane head's
         # convolutions channels-last and gives their 1 x 1 weights gradients with other strides
         # than the weights (DDP: "Grad strides do not match bucket view strides")

@@ -2,13 +2,19 @@
 """One layer of the height-guided deformable transformer (docs/paper_vs_official.md)."""
 from typing import Optional
 
+import torch
 from mmcv.cnn.bricks.transformer import FFN
 from mmcv.ops import MultiScaleDeformableAttention
 from mmengine.model import BaseModule, xavier_init
 from torch import Tensor, nn
 
 from ...registry import MODELS
-from .deformable_attention_inference import deformable_attention_inference
+from .deformable_attention_inference import attend, project_values
+
+# the inference path runs the layer over query chunks of at most this many bytes per (chunk, C)
+# tensor: below glibc's largest mmap threshold (32 MB), the per-chunk temporaries reuse freed
+# heap memory instead of faulting in fresh pages for every operation
+INFERENCE_CHUNK_BYTES = 16 << 20
 
 
 @MODELS.register_module()
@@ -120,9 +126,8 @@ class HeightGuidedTransformerLayer(BaseModule):
             img_reference_points (Tensor): (B, N, L, 2) normalised (u, v) image locations.
             img_spatial_shapes (Tensor): (L, 2) long, (h_l, w_l) per level.
             img_level_start_index (Tensor): (L,) long, offset of each level inside ``img_value``.
-            inference (bool): eval-mode path: both attentions with the gather-based CPU core
-                (:func:`deformable_attention_inference`, equal up to float rounding).
-                Defaults to False.
+            inference (bool): eval-mode path (:meth:`forward_inference`, equal up to float
+                rounding). Defaults to False.
 
         Returns:
             Tensor: (B, N, C) updated BEV queries.
@@ -131,18 +136,10 @@ class HeightGuidedTransformerLayer(BaseModule):
         if bev_reference_points.shape[0] != batch_size:
             bev_reference_points = bev_reference_points.expand(batch_size, -1, -1, -1)
         if inference:
-            if self.training:
-                raise RuntimeError('HeightGuidedTransformerLayer: inference=True is the '
-                                   'eval-mode path; call model.eval() first')
-            self_out = deformable_attention_inference(
-                self.self_attn, query=query, value=query, identity=query,
-                query_pos=query_pos, reference_points=bev_reference_points,
-                spatial_shapes=bev_spatial_shapes, level_start_index=bev_level_start_index)
-            cross_out = deformable_attention_inference(
-                self.cross_attn, query=self.norm1(self_out), value=img_value,
-                identity=self_out, reference_points=img_reference_points,
-                spatial_shapes=img_spatial_shapes, level_start_index=img_level_start_index)
-            return self.norm3(self.ffn(self.norm2(cross_out)))
+            return self.forward_inference(query, query_pos, bev_reference_points,
+                                          bev_spatial_shapes, bev_level_start_index, img_value,
+                                          img_reference_points, img_spatial_shapes,
+                                          img_level_start_index)
         self_out = self.self_attn(query=query,
                                   value=query,
                                   identity=query,
@@ -157,3 +154,39 @@ class HeightGuidedTransformerLayer(BaseModule):
                                     spatial_shapes=img_spatial_shapes,
                                     level_start_index=img_level_start_index)
         return self.norm3(self.ffn(self.norm2(cross_out)))
+
+    def forward_inference(self, query: Tensor, query_pos: Tensor, bev_reference_points: Tensor,
+                          bev_spatial_shapes: Tensor, bev_level_start_index: Tensor,
+                          img_value: Tensor, img_reference_points: Tensor,
+                          img_spatial_shapes: Tensor, img_level_start_index: Tensor) -> Tensor:
+        """:meth:`forward` in eval mode, query chunk by query chunk (same arguments).
+
+        Both attentions project their values once (:func:`project_values`); everything after
+        that is per query, so it runs on chunks of :data:`INFERENCE_CHUNK_BYTES`: offsets,
+        weights, the gather-based deformable core (:func:`attend`), the residuals, the norms
+        and the FFN. Dropout is the identity in eval mode. Equal to :meth:`forward` up to
+        float rounding (docs/deployment.md "Exact inference path").
+        """
+        if self.training:
+            raise RuntimeError('HeightGuidedTransformerLayer.forward_inference is the eval-mode '
+                               'path; call model.eval() first')
+        batch_size, num_query, channels = query.shape
+        if bev_reference_points.shape[0] != batch_size:
+            bev_reference_points = bev_reference_points.expand(batch_size, -1, -1, -1)
+        self_value = project_values(self.self_attn, query)
+        cross_value = project_values(self.cross_attn, img_value)
+        output = torch.empty_like(query)
+        chunk = max(1, INFERENCE_CHUNK_BYTES // (batch_size * channels * query.element_size()))
+        for start in range(0, num_query, chunk):
+            rows = slice(start, start + chunk)
+            identity = query[:, rows]
+            offset_query = identity if query_pos is None else identity + query_pos[:, rows]
+            self_out = attend(self.self_attn, offset_query, self_value,
+                              bev_reference_points[:, rows], bev_spatial_shapes,
+                              bev_level_start_index).add_(identity)
+            cross_out = attend(self.cross_attn, self.norm1(self_out), cross_value,
+                               img_reference_points[:, rows], img_spatial_shapes,
+                               img_level_start_index).add_(self_out)
+            output[:, rows] = self.norm3(self.ffn(self.norm2(cross_out)))
+        return output
+

@@ -63,6 +63,7 @@ class HSDFField(nn.Module):
                 nn.ReLU(inplace=True))
             feat_dims = compress_channels
         fused_dims = feat_dims + 3 * (1 + 2 * num_frequencies)
+        self.fused_channels = fused_dims
 
         def block(in_dims: int, out_dims: int) -> list:
             layers = [nn.Linear(in_dims, out_dims)]

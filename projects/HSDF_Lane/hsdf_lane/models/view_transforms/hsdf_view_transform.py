@@ -11,6 +11,10 @@ from ..utils.bilinear_taps import bilinear_taps, gather_taps
 from ..utils.camera_cache import CameraCache, camera_key
 from ..utils.projection import project_to_feature
 
+# the inference path runs the field on chunks of samples whose temporaries stay below this many
+# bytes (under glibc's largest mmap threshold, so they reuse freed heap memory)
+INFERENCE_CHUNK_BYTES = 16 << 20
+
 
 @MODELS.register_module()
 class HSDFViewTransform(BaseModule):
@@ -181,15 +185,25 @@ class HSDFViewTransform(BaseModule):
         index, weight, cell_index, cell_weight = self._sample_taps(
             intrinsic, ground2cam, (feat_h, feat_w), img_feat.dtype)
         with torch.autocast(device_type=img_feat.device.type, enabled=False):
-            table = img_feat.float().flatten(1).t()  # (P, C) pixel rows
+            table = img_feat.float().flatten(1).t().contiguous()  # (P, C) pixel rows
         linear = self.field.compress_linear
-        if linear is None:
-            projected = gather_taps(table, index, weight)
-        else:
+        if linear is not None:
             # Linear(sample(f)) = sample(W f) + b: W is applied to the P pixels, not M samples
-            pixel_proj = torch.mm(table, linear.weight.t().to(table.dtype))
-            projected = gather_taps(pixel_proj, index, weight) + linear.bias
-        valid_s = self.field.forward_projected(projected, self.valid_coords)
+            table_proj = torch.mm(table, linear.weight.t().to(table.dtype))
+        num_valid = index.shape[0]
+        valid_s = None
+        # the field runs on chunks of samples (temporaries below INFERENCE_CHUNK_BYTES)
+        chunk = max(1, INFERENCE_CHUNK_BYTES // (4 * (2 * self.field.fused_channels + 256)))
+        for start in range(0, num_valid, chunk):
+            rows = slice(start, start + chunk)
+            if linear is None:
+                projected = gather_taps(table, index[rows], weight[rows])
+            else:
+                projected = gather_taps(table_proj, index[rows], weight[rows]).add_(linear.bias)
+            chunk_s = self.field.forward_projected(projected, self.valid_coords[rows])
+            if valid_s is None:
+                valid_s = chunk_s.new_empty(num_valid)
+            valid_s[rows] = chunk_s
         hsdf = valid_s.new_zeros(num_max * height * width)
         hsdf = hsdf.index_copy(0, self.valid_index, valid_s).view(1, num_max, height, width)
         renderer = self.renderer
