@@ -18,8 +18,10 @@ from mmcv.ops.multi_scale_deform_attn import multi_scale_deformable_attn_pytorch
 from mmengine.registry import init_default_scope
 
 from projects.HSDF_Lane.hsdf_lane.models.heads.lane_head_blocks import LaneResidualBlock
-from projects.HSDF_Lane.hsdf_lane.models.layers.deformable_attention_inference import \
-    deformable_attention_core
+from projects.HSDF_Lane.hsdf_lane.models.layers import height_guided_transformer_layer
+from projects.HSDF_Lane.hsdf_lane.models.layers.deformable_attention_inference import (
+    deformable_attention_core, deformable_attention_inference)
+from projects.HSDF_Lane.hsdf_lane.models.view_transforms import hsdf_view_transform
 from projects.HSDF_Lane.hsdf_lane.models.utils.bilinear_taps import bilinear_taps, gather_taps
 from projects.HSDF_Lane.hsdf_lane.registry import MODELS
 from projects.HSDF_Lane.hsdf_lane.testing import create_lane_inputs, get_model_cfg
@@ -119,6 +121,19 @@ def test_exact_path_equals_training_graph(built):
     assert max(errors.values()) <= RELATIVE_TOLERANCE, errors
     # the outputs really vary (a constant map would hide a wrong path)
     assert reference['height'].std() > 0 and reference['seg'].std() > 0
+
+
+def test_chunked_inference_equals_one_chunk(built, monkeypatch):
+    """Query chunks of the transformer layers and sample chunks of the field: same outputs."""
+    model, images, samples = built
+    with torch.no_grad():
+        whole = model.forward_inference(images, samples)
+        monkeypatch.setattr(height_guided_transformer_layer, 'INFERENCE_CHUNK_BYTES', 40_000)
+        monkeypatch.setattr(hsdf_view_transform, 'INFERENCE_CHUNK_BYTES', 300_000)
+        chunked = model.forward_inference(images, samples)
+        reference = model._forward(images, samples)
+    assert max(relative_errors(whole, chunked).values()) <= RELATIVE_TOLERANCE
+    assert max(relative_errors(reference, chunked).values()) <= RELATIVE_TOLERANCE
 
 
 def test_camera_cache_hits_and_follows_camera_changes(built):
@@ -242,3 +257,26 @@ def test_upsampled_block_matches_upsample_block_resize():
     torch.testing.assert_close(mine, reference, atol=1e-5, rtol=1e-5)
     with pytest.raises(RuntimeError, match='eval'):
         block.train().forward_upsampled(x)
+
+
+def test_deformable_attention_inference_matches_the_mmcv_module():
+    from mmcv.ops import MultiScaleDeformableAttention
+    torch.manual_seed(4)
+    attn = MultiScaleDeformableAttention(embed_dims=32, num_heads=4, num_levels=2, num_points=3,
+                                         batch_first=True).eval()
+    shapes = torch.tensor([[6, 8], [3, 4]])
+    starts = torch.tensor([0, 48])
+    query, pos, value = torch.randn(2, 20, 32), torch.randn(2, 20, 32), torch.randn(2, 60, 32)
+    reference_points = torch.rand(2, 20, 2, 2)
+    identity = torch.randn(2, 20, 32)
+    with torch.no_grad():
+        reference = attn(query=query, value=value, identity=identity, query_pos=pos,
+                         reference_points=reference_points, spatial_shapes=shapes,
+                         level_start_index=starts)
+        mine = deformable_attention_inference(attn, query, value, identity, reference_points,
+                                              shapes, starts, query_pos=pos)
+    torch.testing.assert_close(mine, reference, atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match='do not add up'):
+        deformable_attention_inference(attn, query, value[:, :50], identity, reference_points,
+                                       shapes, starts)
+

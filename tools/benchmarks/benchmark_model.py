@@ -1,27 +1,37 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""CPU latency and FLOPs of HSDF-Lane ``predict`` (600 x 800, batch 1).
+"""Latency and MACs of HSDF-Lane ``predict`` on its inference paths (600 x 800, batch 1).
 
-Prints, for the base and FPN models, the median latency of ``predict`` split into backbone
-(+ neck), view transform (sampling, HSDF MLP, rendering), heatmap head + LSPE, transformer,
-BEV lane head and post-processing, and the multiply-accumulates counted by mmengine's
-complexity analysis (``FlopAnalyzer``, one fused multiply-add = one "flop", the convention of
-the paper's Table S-eff), with and without the 2D auxiliary head.
+For the base and FPN models, times ``predict`` on up to three paths in the same process, the
+runs of the paths interleaved (docs/deployment.md "Inference paths"):
 
-Reference (docs/paper_vs_official.md "Architecture size"; quoted, not measured here): the
-official base model needs 269.55 G MACs per image with its 2D head (backbone 31.9 G, transformer 109.6 G,
-lane head 37.4 G, HSDF MLP 37.4 G, heatmap head 22.7 G, 2D head 20.4 G, BEV smoothing 10.2 G)
-and takes a median 7.4 s per image on 2 CPU cores.
+* ``before``: the training graph (``test_cfg.inference_path='training_graph'``), what
+  ``predict`` ran before the exact inference path existed;
+* ``exact``: ``HSDFLane.forward_inference`` (the default), equal to it up to float rounding;
+* ``fast``: the exact path plus ``test_cfg.fast=True``.
+
+Each path's median wall time and process CPU time are split into backbone (+ neck), view
+transform, heatmap head + LSPE, transformer, BEV lane head and post-processing; the ratios
+exact / before and fast / before come from the same process. The multiply-accumulates are
+counted by mmengine's ``FlopAnalyzer`` (one fused multiply-add = one "flop", the convention of
+the paper's Table S-eff) for the training graph (with and without the 2D head) and the exact
+path; neither count includes the bilinear sampling (``grid_sample`` / the tap gathers).
+
+The official model's CPU latency is not measured here (its code needs a CUDA op); the figures
+printed next to ours are quoted from docs/benchmarks.md "Model" (a quiet 2-core machine,
+2 threads: official base 8.93 s, FPN 4.15 s; ours before this path 12.10 s / 4.64 s) and
+labelled as such, with the exact and fast latencies they imply at the ratios measured here.
 
 On a GPU (``--device cuda``) every stage boundary synchronises the device, and ``--fp16``
-runs ``predict`` under ``torch.autocast(float16)``; ``tools/benchmarks/gpu_check.sh`` uses the
+runs every path under ``torch.autocast(float16)``; ``tools/benchmarks/gpu_check.sh`` uses the
 paper's protocol, ``--warmup 100 --repeats 500``.
 
 Usage:
     python tools/benchmarks/benchmark_model.py [--models base fpn] [--repeats 3] [--threads 2]
-        [--official] [--device cpu|cuda] [--warmup 1] [--fp16]
+        [--paths before exact fast] [--official] [--device cpu|cuda] [--warmup 1] [--fp16]
+        [--no-macs]
 
-torch, mmengine and the plugin are imported after the arguments are parsed; the MAC counter is
-``tools/benchmarks/model_macs.py``.
+torch, mmengine and the plugin are imported after the arguments are parsed; the MAC counter of
+the training graph is ``tools/benchmarks/model_macs.py``.
 """
 from __future__ import annotations
 
@@ -32,7 +42,7 @@ import statistics
 import sys
 import time
 from collections import defaultdict
-from typing import TYPE_CHECKING, Dict, List
+from typing import TYPE_CHECKING, Dict, List, Sequence
 
 if osp.dirname(osp.abspath(__file__)) not in sys.path:
     sys.path.insert(0, osp.dirname(osp.abspath(__file__)))
@@ -44,16 +54,27 @@ MODEL_BASES = dict(base='hsdf-lane_r50.py', fpn='hsdf-lane_r50-fpn.py')
 STAGES = dict(backbone='backbone', neck='backbone', view_transform='view transform',
               heatmap_head='heatmap + LSPE', lspe='heatmap + LSPE', transformer='transformer',
               lane_head='lane head')
+STAGE_ORDER = ('backbone', 'view transform', 'heatmap + LSPE', 'transformer', 'lane head',
+               'post-processing')
+PATHS = dict(before=dict(inference_path='training_graph'), exact=dict(),
+             fast=dict(fast=True))
+PATH_LABELS = dict(before='before (training graph)', exact='exact path', fast='fast path')
+# Quoted, not measured by this tool (docs/benchmarks.md "Model"): CPU, batch 1, 600 x 800,
+# 2 threads, one quiet 2-core machine; the official model from its unmodified source with a
+# pure-PyTorch deformable attention, eval-mode forward without the 2D head; ours = this
+# repository's predict before the exact inference path, paper switches.
+QUOTED = dict(base=dict(official=8.93, before=12.10), fpn=dict(official=4.15, before=4.64))
 
 
 class StageTimer:
-    """Accumulates wall time per stage with forward hooks on the detector's children."""
+    """Accumulates wall and process CPU time per stage (forward hooks on the children)."""
 
     def __init__(self, model: nn.Module, sync: bool = False) -> None:
         import torch
         self.times: Dict[str, float] = defaultdict(float)
+        self.cpu_times: Dict[str, float] = defaultdict(float)
         self._sync = torch.cuda.synchronize if sync else (lambda: None)
-        self._start: Dict[str, float] = {}
+        self._start: Dict[str, tuple] = {}
         for name, child in model.named_children():
             if name in STAGES:
                 child.register_forward_pre_hook(self._pre_hook(name))
@@ -62,75 +83,157 @@ class StageTimer:
         original = post.__call__.__func__
 
         def timed_call(processor, outputs):
-            start = time.perf_counter()
+            start, cpu_start = time.perf_counter(), time.process_time()
             result = original(processor, outputs)
             self.times['post-processing'] += time.perf_counter() - start
+            self.cpu_times['post-processing'] += time.process_time() - cpu_start
             return result
 
         type(post).__call__ = timed_call
 
+    def clear(self) -> None:
+        self.times.clear()
+        self.cpu_times.clear()
+
     def _pre_hook(self, name):
         def hook(module, args):
             self._sync()
-            self._start[name] = time.perf_counter()
+            self._start[name] = (time.perf_counter(), time.process_time())
         return hook
 
     def _post_hook(self, name):
         def hook(module, args, output):
             self._sync()
-            self.times[STAGES[name]] += time.perf_counter() - self._start[name]
+            start, cpu_start = self._start[name]
+            self.times[STAGES[name]] += time.perf_counter() - start
+            self.cpu_times[STAGES[name]] += time.process_time() - cpu_start
         return hook
 
 
+def count_exact_macs(model: nn.Module, images, samples):
+    """MACs of ``forward_inference`` (the exact path): total and per child module."""
+    from mmengine.analysis import FlopAnalyzer
+    from torch import nn
+
+    class InferenceForward(nn.Module):
+        """``model.forward_inference`` as a module of images only, for the FLOP counter."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.model = model
+
+        def forward(self, images):
+            out = self.model.forward_inference(images, samples)
+            return tuple(out[key] for key in sorted(out))
+
+    analyzer = FlopAnalyzer(InferenceForward(), (images, ))
+    analyzer.unsupported_ops_warnings(False)
+    analyzer.uncalled_modules_warnings(False)
+    by_module = analyzer.by_module()
+    return analyzer.total(), {name: by_module.get(f'model.{name}', 0)
+                              for name, _ in model.named_children()}
+
+
+def time_paths(model, images, samples, paths: Sequence[str], repeats: int, warmup: int,
+               cuda: bool) -> Dict[str, dict]:
+    """Run ``predict`` on every path (runs interleaved); medians of the totals and stages."""
+    import torch
+    timer = StageTimer(model, sync=cuda)
+    runs: Dict[str, List[dict]] = {path: [] for path in paths}
+    for _ in range(warmup):
+        for path in paths:
+            model.test_cfg = dict(PATHS[path])
+            model.predict(images, [s.clone() for s in samples])
+    for _ in range(repeats):
+        for path in paths:
+            model.test_cfg = dict(PATHS[path])
+            timer.clear()
+            if cuda:
+                torch.cuda.synchronize()
+            start, cpu_start = time.perf_counter(), time.process_time()
+            model.predict(images, [s.clone() for s in samples])
+            runs[path].append(dict(wall=time.perf_counter() - start,
+                                   cpu=time.process_time() - cpu_start,
+                                   stages=dict(timer.times), cpu_stages=dict(timer.cpu_times)))
+    model.test_cfg = None
+    result = {}
+    for path, path_runs in runs.items():
+        result[path] = dict(
+            wall=statistics.median(run['wall'] for run in path_runs),
+            cpu=statistics.median(run['cpu'] for run in path_runs),
+            stages={stage: statistics.median(run['stages'].get(stage, 0.0)
+                                             for run in path_runs) for stage in STAGE_ORDER},
+            cpu_stages={stage: statistics.median(run['cpu_stages'].get(stage, 0.0)
+                                                 for run in path_runs)
+                        for stage in STAGE_ORDER})
+    return result
+
+
 def benchmark(name: str, repeats: int, official: bool, device: str = 'cpu', warmup: int = 1,
-              fp16: bool = False) -> None:
-    """Time ``predict`` of one model base per stage and count its MACs; print the table."""
+              fp16: bool = False, paths: Sequence[str] = tuple(PATHS),
+              macs: bool = True) -> None:
+    """Time ``predict`` of one model base on each path per stage, count MACs; print tables."""
     import torch
     from model_macs import count_macs
 
+    from projects.HSDF_Lane.hsdf_lane.models.detectors.fast_inference import \
+        fast_mode_description
     from projects.HSDF_Lane.hsdf_lane.registry import MODELS
     from projects.HSDF_Lane.hsdf_lane.testing import create_lane_inputs, get_model_cfg
+    torch.manual_seed(0)
     cfg = get_model_cfg(MODEL_BASES[name], official=official)
-    model = MODELS.build(cfg).eval().to(device)
+    model = MODELS.build(cfg)
+    model.eval()
+    model.to(device)
     images, samples = create_lane_inputs(cfg.bev_grid, cfg.input_size, batch_size=1)
     images = images.to(device)
     cuda = torch.device(device).type == 'cuda'
-    timer = StageTimer(model, sync=cuda)
-    totals: List[float] = []
-    stage_runs: List[Dict[str, float]] = []
     autocast = (torch.autocast(device_type=torch.device(device).type, dtype=torch.float16)
                 if fp16 else contextlib.nullcontext())
     with torch.no_grad():
         with autocast:
-            for _ in range(warmup):
-                model.predict(images, [s.clone() for s in samples])
-            for _ in range(repeats):
-                timer.times.clear()
-                if cuda:
-                    torch.cuda.synchronize()
-                start = time.perf_counter()
-                model.predict(images, [s.clone() for s in samples])
-                totals.append(time.perf_counter() - start)
-                stage_runs.append(dict(timer.times))
-        macs_aux, per_module = count_macs(model, images, samples, with_aux=True)
-        macs_predict, _ = count_macs(model, images, samples, with_aux=False)
+            results = time_paths(model, images, samples, paths, repeats, warmup, cuda)
+        if macs:
+            macs_aux, per_module = count_macs(model, images, samples, with_aux=True)
+            macs_before, _ = count_macs(model, images, samples, with_aux=False)
+            macs_exact, per_module_exact = count_exact_macs(model, images, samples)
     switches = 'official switches' if official else 'paper switches'
     where = (f'{torch.cuda.get_device_name(device)}, {"fp16 autocast" if fp16 else "fp32"}'
-             if cuda else f'{torch.get_num_threads()} threads')
+             if cuda else f'CPU, {torch.get_num_threads()} threads')
     print(f'\n== {name} ({MODEL_BASES[name]}, {switches}), 1 x 3 x {cfg.input_size[0]} x '
-          f'{cfg.input_size[1]}, {where}')
-    median = statistics.median(totals)
-    print(f'predict latency: median {median:.3f} s ({1 / median:.2f} FPS) over {repeats} runs '
-          f'after {warmup} warm-up')
-    for stage in ['backbone', 'view transform', 'heatmap + LSPE', 'transformer', 'lane head',
-                  'post-processing']:
-        median = statistics.median(run.get(stage, 0.0) for run in stage_runs)
-        print(f'  {stage:<16} {median:7.3f} s')
-    print(f'MACs with the 2D head (train graph): {macs_aux / 1e9:.2f} G; '
-          f'predict (no 2D head): {macs_predict / 1e9:.2f} G')
-    for module, macs in per_module.items():
-        if macs:
-            print(f'  {module:<16} {macs / 1e9:8.2f} G')
+          f'{cfg.input_size[1]}, {where}; median of {repeats} run(s) per path after {warmup} '
+          f'warm-up, paths interleaved')
+    if 'fast' in paths:
+        print(f'fast path here: {fast_mode_description(images.device)}')
+    header = ''.join(f'{stage[:14]:>15}' for stage in STAGE_ORDER)
+    for clock, total_key, stage_key in (('wall', 'wall', 'stages'),
+                                        ('CPU', 'cpu', 'cpu_stages')):
+        print(f'{clock + " time (s)":<26}{"total":>8}{header}')
+        for path in paths:
+            row = results[path]
+            stages = ''.join(f'{row[stage_key][stage]:15.3f}' for stage in STAGE_ORDER)
+            print(f'  {PATH_LABELS[path]:<24}{row[total_key]:8.3f}{stages}')
+    if 'before' in paths:
+        for path in [p for p in paths if p != 'before']:
+            wall = results[path]['wall'] / results['before']['wall']
+            cpu = results[path]['cpu'] / results['before']['cpu']
+            print(f'{path} / before, same process: wall {wall:.3f}, CPU {cpu:.3f}')
+            if device == 'cpu' and name in QUOTED:
+                quoted = QUOTED[name]
+                implied = quoted['before'] * wall
+                print(f'  official model: {quoted["official"]:.2f} s (quoted, not measured in '
+                      f'this run: quiet 2-core machine, 2 threads, where ours before took '
+                      f'{quoted["before"]:.2f} s); {path} at this wall ratio there: '
+                      f'{implied:.2f} s = {implied / quoted["official"]:.2f} x official')
+    if macs:
+        print(f'MACs: training graph with the 2D head {macs_aux / 1e9:.2f} G, without it '
+              f'(before) {macs_before / 1e9:.2f} G, exact path {macs_exact / 1e9:.2f} G '
+              f'(sampling / gathers not counted)')
+        print(f'  {"module":<16}{"before":>10}{"exact":>10}')
+        for module, count in per_module.items():
+            if count or per_module_exact.get(module):
+                exact_count = per_module_exact.get(module, 0)
+                print(f'  {module:<16}{count / 1e9:9.2f}G{exact_count / 1e9:9.2f}G')
 
 
 def parse_args() -> argparse.Namespace:
@@ -143,6 +246,9 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('--device', default='cpu', help='cpu or cuda[:N]')
     parser.add_argument('--warmup', type=int, default=1, help='untimed runs first')
     parser.add_argument('--fp16', action='store_true', help='predict under float16 autocast')
+    parser.add_argument('--paths', nargs='+', default=list(PATHS), choices=list(PATHS),
+                        help='inference paths to time side by side (default: all)')
+    parser.add_argument('--no-macs', action='store_true', help='skip the MAC counts')
     return parser.parse_args()
 
 
@@ -155,7 +261,8 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     init_default_scope('mmdet3d')
     for name in args.models:
-        benchmark(name, args.repeats, args.official, args.device, args.warmup, args.fp16)
+        benchmark(name, args.repeats, args.official, args.device, args.warmup, args.fp16,
+                  args.paths, not args.no_macs)
 
 
 if __name__ == '__main__':

@@ -5,8 +5,9 @@
 the four neighbouring pixels of ``value`` and blends them with bilinear weights (a neighbour
 outside the map contributes zero). :func:`bilinear_taps` computes those four flat pixel
 indices and weights once, with the arithmetic of ``grid_sample``'s CPU kernel (same
-unnormalisation, same corner-weight formulas), and :func:`gather_taps` applies them to a (P, C) table of pixel rows
-with ``F.embedding_bag`` (one weighted sum per bag, duplicates and any order allowed).
+unnormalisation, same corner-weight formulas), and :func:`gather_taps` applies them to a
+(P, C) table of pixel rows with ``F.embedding_bag`` (one weighted sum per bag, duplicates and
+any order allowed).
 
 Written this way, a bilinear sample followed by a weighted sum over samples (the renderer's
 ``F~ = sum_k w_k V_k``, eq. 9, or the deformable attention's sum over points) becomes one
