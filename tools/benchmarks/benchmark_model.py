@@ -18,8 +18,9 @@ path; neither count includes the bilinear sampling (``grid_sample`` / the tap ga
 
 The official model's CPU latency is not measured here (its code needs a CUDA op); the figures
 printed next to ours are quoted from docs/benchmarks.md "Model" (a quiet 2-core machine,
-2 threads: official base 8.93 s, FPN 4.15 s; ours before this path 12.10 s / 4.64 s) and
-labelled as such, with the exact and fast latencies they imply at the ratios measured here.
+2 threads: official base 8.93 s, FPN 4.15 s; ours before this path 12.10 s / 4.64 s with the
+paper switches, base 10.94 s with the official switches) and labelled as such, with the exact
+and fast latencies they imply at the wall-time ratios measured here.
 
 On a GPU (``--device cuda``) every stage boundary synchronises the device, and ``--fp16``
 runs every path under ``torch.autocast(float16)``; ``tools/benchmarks/gpu_check.sh`` uses the
@@ -63,7 +64,11 @@ PATH_LABELS = dict(before='before (training graph)', exact='exact path', fast='f
 # 2 threads, one quiet 2-core machine; the official model from its unmodified source with a
 # pure-PyTorch deformable attention, eval-mode forward without the 2D head; ours = this
 # repository's predict before the exact inference path, paper switches.
-QUOTED = dict(base=dict(official=8.93, before=12.10), fpn=dict(official=4.15, before=4.64))
+QUOTED = {('base', False): dict(official=8.93, before=12.10),
+          ('base', True): dict(official=8.93, before=10.94),
+          ('fpn', False): dict(official=4.15, before=4.64)}
+STAGE_HEADERS = dict(zip(STAGE_ORDER, ('backbone', 'view tr.', 'heatmap+LSPE', 'transformer',
+                                       'lane head', 'post-proc.')))
 
 
 class StageTimer:
@@ -151,14 +156,16 @@ def time_paths(model, images, samples, paths: Sequence[str], repeats: int, warmu
             if cuda:
                 torch.cuda.synchronize()
             start, cpu_start = time.perf_counter(), time.process_time()
-            model.predict(images, [s.clone() for s in samples])
+            predicted = model.predict(images, [s.clone() for s in samples])
             runs[path].append(dict(wall=time.perf_counter() - start,
                                    cpu=time.process_time() - cpu_start,
-                                   stages=dict(timer.times), cpu_stages=dict(timer.cpu_times)))
+                                   stages=dict(timer.times), cpu_stages=dict(timer.cpu_times),
+                                   height=predicted[0].pred_height_map.height.float().cpu()))
     model.test_cfg = None
     result = {}
     for path, path_runs in runs.items():
         result[path] = dict(
+            height=path_runs[-1]['height'],
             wall=statistics.median(run['wall'] for run in path_runs),
             cpu=statistics.median(run['cpu'] for run in path_runs),
             stages={stage: statistics.median(run['stages'].get(stage, 0.0)
@@ -205,7 +212,7 @@ def benchmark(name: str, repeats: int, official: bool, device: str = 'cpu', warm
           f'warm-up, paths interleaved')
     if 'fast' in paths:
         print(f'fast path here: {fast_mode_description(images.device)}')
-    header = ''.join(f'{stage[:14]:>15}' for stage in STAGE_ORDER)
+    header = ''.join(f'{STAGE_HEADERS[stage]:>15}' for stage in STAGE_ORDER)
     for clock, total_key, stage_key in (('wall', 'wall', 'stages'),
                                         ('CPU', 'cpu', 'cpu_stages')):
         print(f'{clock + " time (s)":<26}{"total":>8}{header}')
@@ -217,14 +224,20 @@ def benchmark(name: str, repeats: int, official: bool, device: str = 'cpu', warm
         for path in [p for p in paths if p != 'before']:
             wall = results[path]['wall'] / results['before']['wall']
             cpu = results[path]['cpu'] / results['before']['cpu']
-            print(f'{path} / before, same process: wall {wall:.3f}, CPU {cpu:.3f}')
-            if device == 'cpu' and name in QUOTED:
-                quoted = QUOTED[name]
+            height_diff = float((results[path]['height'] - results['before']['height']).abs()
+                                .max())
+            print(f'{path} / before, same process: wall {wall:.3f}, CPU {cpu:.3f}; max '
+                  f'|height - before| {height_diff:.2e} m (random weights)')
+            if device == 'cpu' and (name, official) in QUOTED:
+                quoted = QUOTED[(name, official)]
                 implied = quoted['before'] * wall
                 print(f'  official model: {quoted["official"]:.2f} s (quoted, not measured in '
                       f'this run: quiet 2-core machine, 2 threads, where ours before took '
                       f'{quoted["before"]:.2f} s); {path} at this wall ratio there: '
                       f'{implied:.2f} s = {implied / quoted["official"]:.2f} x official')
+    if 'fast' in paths and 'exact' in paths:
+        height_diff = float((results['fast']['height'] - results['exact']['height']).abs().max())
+        print(f'fast vs exact: max |height difference| {height_diff:.2e} m (random weights)')
     if macs:
         print(f'MACs: training graph with the 2D head {macs_aux / 1e9:.2f} G, without it '
               f'(before) {macs_before / 1e9:.2f} G, exact path {macs_exact / 1e9:.2f} G '
