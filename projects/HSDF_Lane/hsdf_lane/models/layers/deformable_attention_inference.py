@@ -46,19 +46,22 @@ def deformable_attention_core(value: Tensor, spatial_shapes: Tensor, level_start
         raise ValueError(f'deformable_attention_core: attention_weights '
                          f'{tuple(attention_weights.shape)} must match sampling_locations '
                          f'{tuple(sampling_locations.shape)} without its last dimension')
-    # table row of (b, s, h) in the contiguous (B, S, heads, C_h) values: (b * S + s) * heads + h
-    row_base = (torch.arange(batch, device=value.device).view(batch, 1, 1, 1) * num_value
-                * num_heads + torch.arange(num_heads, device=value.device).view(1, 1, -1, 1))
-    indices, tap_weights = [], []
-    for level, (level_h, level_w) in enumerate(spatial_shapes.tolist()):
-        # grid_sample's grid is 2 * loc - 1 (align_corners=False), as in mmcv
-        index, weight = bilinear_taps(2 * sampling_locations[:, :, :, level].float() - 1,
-                                      (level_h, level_w))  # (B, Q, heads, P, 4)
-        start = int(level_start_index[level])
-        indices.append((index + start) * num_heads + row_base[..., None])
-        tap_weights.append(weight * attention_weights[:, :, :, level, :, None].float())
-    index = torch.stack(indices, 3).view(batch * num_query * num_heads, -1)
-    weight = torch.stack(tap_weights, 3).view(batch * num_query * num_heads, -1)
+    # table row of (b, s, h) in the contiguous (B, S, heads, C_h) values: (b * S + s) * heads + h,
+    # s = level start + y * w_l + x; all levels at once (per-level sizes broadcast)
+    device = value.device
+    index_dtype = torch.int32 if batch * num_value * num_heads < 2**31 else torch.int64
+    level_h = spatial_shapes[:, 0].to(device).view(1, 1, 1, -1, 1)
+    level_w = spatial_shapes[:, 1].to(device).view(1, 1, 1, -1, 1)
+    offset = (torch.arange(batch, device=device).view(-1, 1, 1, 1, 1) * num_value * num_heads
+              + torch.arange(num_heads, device=device).view(1, 1, -1, 1, 1)
+              + level_start_index.to(device).view(1, 1, 1, -1, 1) * num_heads)
+    # grid_sample's grid is 2 * loc - 1 (align_corners=False), as in mmcv
+    index, weight = bilinear_taps(2 * sampling_locations.float() - 1,
+                                  (level_h.float(), level_w.float()), index_scale=num_heads,
+                                  index_offset=offset, index_dtype=index_dtype)
+    weight.mul_(attention_weights.float()[..., None])  # (B, Q, heads, L, P, 4)
+    index = index.view(batch * num_query * num_heads, -1)
+    weight = weight.view(batch * num_query * num_heads, -1)
     table = value.float().reshape(batch * num_value * num_heads, head_dims)
     output = gather_taps(table, index, weight)  # (B * Q * heads, C_h)
     return output.view(batch, num_query, num_heads * head_dims)
