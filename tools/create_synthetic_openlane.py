@@ -4,14 +4,21 @@
 Usage:
     python tools/create_synthetic_openlane.py --out-dir data/synthetic_openlane \\
         --num-train 400 --num-val 100 --seed 0 [--image-size 960 640] [--workers 2] \\
-        [--frames-per-segment 5] [--scene-config harder.json] \\
+        [--frames-per-segment 5] [--style shifted] [--scene-config harder.json] \\
         [--set tight_curve_probability=0.8 weather_ranges.night.ambient=(0.02,0.06)]
+    # only a style-shifted validation split, added to an existing root:
+    python tools/create_synthetic_openlane.py --out-dir data/synthetic_openlane \\
+        --num-train 0 --num-val 100 --style shifted --split-name validation_shifted \\
+        --image-size 720 480
 
 The layout is OpenLane's (``images/``, ``lane3d_1000/``, ``lane3d_1000/test/1000_<case>.txt``,
-``lane3d_1000/test/validation.txt``) plus ``heightmap_<split>/``. ``--scene-config`` reads a
-JSON object of ``SyntheticSceneConfig`` fields, ``--set`` overrides single fields after it
-(dotted keys reach into dict fields); ``--show-config`` prints the resulting config and exits.
-See docs/data_preparation.md.
+``lane3d_1000/test/validation.txt``) plus ``heightmap_<split>/``; ``--split-name`` writes the
+validation frames under another split name with its own list files
+(``lane3d_1000/test/<name>.txt``, ``lane3d_1000/test/<name>/1000_<case>.txt``). ``--style``
+starts from a named set of overrides (``default``, ``shifted``), ``--scene-config`` reads a
+JSON object of ``SyntheticSceneConfig`` fields over it, ``--set`` overrides single fields after
+that (dotted keys reach into dict fields); ``--show-config`` prints the resulting config and
+exits. See docs/data_preparation.md.
 """
 import argparse
 import json
@@ -38,6 +45,15 @@ def parse_args(argv=None) -> argparse.Namespace:
                         type=int,
                         default=None,
                         help='consecutive frames per drive (default: the scene config)')
+    parser.add_argument('--style',
+                        choices=('default', 'shifted'),
+                        default='default',
+                        help='named scene style the other options apply to (shifted: the '
+                        'demo\'s second validation split, docs/data_preparation.md)')
+    parser.add_argument('--split-name',
+                        default='validation',
+                        help='name of the validation split (another name needs --num-train 0 '
+                        'and writes only that split, e.g. validation_shifted)')
     parser.add_argument('--scene-config',
                         help='JSON file with SyntheticSceneConfig fields to override')
     parser.add_argument('--set',
@@ -52,14 +68,18 @@ def parse_args(argv=None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.out_dir is None and not args.show_config:
         parser.error('--out-dir is required')
+    if args.split_name != 'validation' and args.num_train:
+        parser.error(f'--split-name {args.split_name} writes only a validation split: use '
+                     '--num-train 0')
     return args
 
 
 def build_scene_config(args: argparse.Namespace):
-    """Scene config: the defaults, then ``--scene-config``, ``--frames-per-segment``, ``--set``."""
+    """Scene config: ``--style``, then ``--scene-config``, ``--frames-per-segment``, ``--set``."""
     from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.scene_config import (
-        SyntheticSceneConfig, apply_overrides, config_from_overrides)
-    config = SyntheticSceneConfig()
+        apply_overrides, config_from_overrides)
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import style_config
+    config = style_config(getattr(args, 'style', 'default'))
     if args.scene_config:
         with open(args.scene_config) as handle:
             overrides = json.load(handle)
@@ -89,7 +109,8 @@ def main(argv=None) -> None:
                                 seed=args.seed,
                                 image_size=args.image_size,
                                 workers=args.workers,
-                                scene_config=config)
+                                scene_config=config,
+                                val_split=args.split_name)
 
 
 if __name__ == '__main__':

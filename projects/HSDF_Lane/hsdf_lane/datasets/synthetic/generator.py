@@ -9,6 +9,11 @@ Output layout (OpenLane's, plus the HSDF-Lane height maps; docs/data_preparation
     <out>/lane3d_1000/test/1000_<case>.txt                                   validation frames
     <out>/lane3d_1000/test/validation.txt                      every validation frame (list)
 
+A validation split under another name (``val_split``, e.g. ``validation_shifted``) has its own
+folders (``images/<name>/``, ``lane3d_1000/<name>/``, ``heightmap_<name>/``), frame list
+(``lane3d_1000/test/<name>.txt``) and scenario lists (``lane3d_1000/test/<name>/1000_<case>.txt``),
+so it can be added to an existing root without touching the other splits.
+
 Frames are grouped into segments of ``frames_per_segment`` consecutive frames of one drive. A
 segment is drawn from ``default_rng((seed, split, segment))`` and each frame's own randomness
 (noise offsets, rain) from ``default_rng((seed, split, segment, 3, frame))``, so the output does
@@ -34,7 +39,7 @@ from .markings import paint_layers
 from .renderer import SurfaceBuffers, cast_surface
 from .scenarios import SCENARIO_NAMES, ScenarioThresholds, scenario_flags
 from .scene_config import SyntheticSceneConfig
-from .scene_sampler import SegmentScene, sample_segment
+from .scene_sampler import SegmentScene, sample_segment, split_code
 from .shading import shade_frame
 
 SPLITS = ('training', 'validation')
@@ -214,7 +219,8 @@ def generate_synthetic_openlane(out_dir: str,
                                 scene_config: Optional[SyntheticSceneConfig] = None,
                                 bev_grid: Optional[Mapping] = None,
                                 thresholds: Optional[ScenarioThresholds] = None,
-                                progress: bool = True) -> dict:
+                                progress: bool = True,
+                                val_split: str = 'validation') -> dict:
     """Generate a synthetic OpenLane-format dataset with height maps.
 
     Args:
@@ -230,15 +236,20 @@ def generate_synthetic_openlane(out_dir: str,
         thresholds (ScenarioThresholds, optional): scenario thresholds.
         progress (bool): show progress (a bar on a terminal, log lines otherwise).
             Defaults to True.
+        val_split (str): name of the validation split (module docstring). Defaults to
+            ``'validation'``.
 
     Returns:
         dict: ``frames`` per split, ``scenarios`` (name -> count of validation frames),
         ``seconds`` and ``frames_per_second``.
     """
     image_size = _check_arguments(num_train, num_val, image_size, workers)
+    split_code(val_split)  # a valid split name
+    if val_split == SPLITS[0]:
+        raise ValueError(f'val_split must not be "{SPLITS[0]}"')
     config = scene_config or SyntheticSceneConfig()
     tasks = []
-    for split, count in zip(SPLITS, (num_train, num_val)):
+    for split, count in zip((SPLITS[0], val_split), (num_train, num_val)):
         for segment, frames in plan_tasks(count, config.frames_per_segment):
             tasks.append((seed, split, segment, frames, config, image_size, out_dir,
                           None if bev_grid is None else dict(bev_grid), thresholds))
@@ -249,16 +260,16 @@ def generate_synthetic_openlane(out_dir: str,
     results = _run_tasks(tasks, workers, bar)
     finish_progress(bar)
     seconds = time.perf_counter() - start
-    counts = write_scenario_lists(out_dir, results)
-    write_split_list(out_dir, 'validation', results)
-    summary = dict(frames=dict(training=num_train, validation=num_val),
+    counts = write_scenario_lists(out_dir, results, val_split)
+    write_split_list(out_dir, val_split, results)
+    summary = dict(frames={SPLITS[0]: num_train, val_split: num_val},
                    scenarios=counts,
                    seconds=seconds,
                    frames_per_second=total / seconds if seconds > 0 else 0.0)
     if progress:
         print_log(
             f'synthetic OpenLane: {total} frames in {seconds:.1f} s '
-            f'({summary["frames_per_second"]:.1f} frames/s); validation scenarios '
+            f'({summary["frames_per_second"]:.1f} frames/s); {val_split} scenarios '
             f'{counts}',
             logger='current')
     return summary
@@ -272,7 +283,7 @@ def write_split_list(out_dir: str, split: str, results: List[Tuple[str, Dict[str
 
     Args:
         out_dir (str): output root.
-        split (str): 'training' or 'validation'.
+        split (str): the split's name.
         results (list): (file_path, flags) per generated frame.
 
     Returns:
@@ -286,20 +297,24 @@ def write_split_list(out_dir: str, split: str, results: List[Tuple[str, Dict[str
     return path
 
 
-def write_scenario_lists(out_dir: str, results: List[Tuple[str, Dict[str, bool]]]) -> dict:
-    """Write ``lane3d_1000/test/1000_<case>.txt`` for the validation frames.
+def write_scenario_lists(out_dir: str,
+                         results: List[Tuple[str, Dict[str, bool]]],
+                         split: str = 'validation') -> dict:
+    """Write ``lane3d_1000/test/1000_<case>.txt`` for the validation frames (for another
+    split name ``lane3d_1000/test/<split>/1000_<case>.txt``).
 
     Args:
         out_dir (str): output root.
         results (list): (file_path, flags) per generated frame.
+        split (str): the validation split's name. Defaults to ``'validation'``.
 
     Returns:
         dict: number of frames per scenario.
     """
-    folder = osp.join(out_dir, 'lane3d_1000', 'test')
+    folder = osp.join(out_dir, 'lane3d_1000', 'test', *([] if split == 'validation' else [split]))
     os.makedirs(folder, exist_ok=True)
     counts = {}
-    validation = sorted((path, flags) for path, flags in results if path.startswith('validation/'))
+    validation = sorted((path, flags) for path, flags in results if path.startswith(f'{split}/'))
     for name in SCENARIO_NAMES:
         lines = [path for path, flags in validation if flags[name]]
         with open(osp.join(folder, f'1000_{name}.txt'), 'w') as handle:

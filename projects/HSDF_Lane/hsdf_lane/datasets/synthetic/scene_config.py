@@ -140,6 +140,8 @@ class SyntheticSceneConfig:
     asphalt_tint: float = 0.02
     concrete_range: Range = (0.55, 0.72)
     concrete_tint: float = 0.03
+    verge_colour: Tuple[float, float, float] = (0.18, 0.42, 0.3)  # BGR base (grass; gravel:
+    # about (0.36, 0.44, 0.5)), scaled by verge_brightness_range
     verge_brightness_range: Range = (0.7, 1.2)
     verge_tint: float = 0.05
     paint_brightness_range: Range = (0.85, 1.0)
@@ -182,7 +184,7 @@ class SyntheticSceneConfig:
         """Raise ValueError naming the field when a range, probability or weight is invalid."""
         for item in fields(self):
             value = getattr(self, item.name)
-            if isinstance(item.default, tuple):
+            if isinstance(item.default, tuple) and len(item.default) == 2:
                 _check_range(item.name, value)
             elif item.name.endswith('_probability') and not 0.0 <= value <= 1.0:
                 raise ValueError(f'SyntheticSceneConfig.{item.name} must be in [0, 1], '
@@ -206,6 +208,9 @@ class SyntheticSceneConfig:
         if not 1 <= low < high:  # numpy's integers(low, high) needs low < high
             raise ValueError(f'SyntheticSceneConfig.hill_harmonic_range must be (low, high) with '
                              f'1 <= low < high (half-open), got {self.hill_harmonic_range}')
+        if len(self.verge_colour) != 3 or not all(0.0 <= c <= 1.0 for c in self.verge_colour):
+            raise ValueError(f'SyntheticSceneConfig.verge_colour must be three BGR values in '
+                             f'[0, 1], got {self.verge_colour!r}')
         missing = sorted(set(self.weather_ranges) - set(self.sensor_noise))
         if missing or any(not sigma >= 0 for sigma in self.sensor_noise.values()):
             raise ValueError(f'SyntheticSceneConfig.sensor_noise must give every weather kind '

@@ -5,6 +5,8 @@ A *segment* is a short drive along one continuous road, like a Waymo/OpenLane se
 about it is drawn from one generator seeded with ``(seed, split, segment)``, so a segment is the
 same whichever worker builds it and however many frames are generated.
 """
+import re
+import zlib
 from dataclasses import dataclass, field, replace
 from typing import Optional, Tuple
 
@@ -15,8 +17,10 @@ from .road_model import RoadModel
 from .road_sampler import curvature_knots, grade_knots, road_profile, unevenness
 from .scene_config import SyntheticSceneConfig
 
-#: Split codes used in seeds (so training and validation never share a scene).
+#: Split codes used in seeds (so training and validation never share a scene); other split
+#: names (e.g. ``validation_shifted``) get :func:`split_code`'s code.
 SPLIT_CODES = {'training': 0, 'validation': 1}
+_SPLIT_NAME = re.compile(r'^[a-z][a-z0-9_]*$')
 WEATHERS = ('day', 'dusk', 'night', 'fog', 'rain')
 #: Sky top, sky horizon and fog colours (BGR) of the daylight kinds; the sky ones get a jitter.
 DAYLIGHT_COLOURS = dict(day=((200, 140, 80), (235, 215, 200), (225, 220, 215)),
@@ -59,7 +63,7 @@ class SegmentScene:
     """Everything constant over one segment.
 
     Args:
-        split (str): 'training' or 'validation'.
+        split (str): 'training', 'validation' or another split name.
         index (int): segment index within the split.
         name (str): ``segment-<id>_with_camera_labels``.
         base_timestamp (int): timestamp of frame 0 (OpenLane units of 1e-8 s).
@@ -93,6 +97,19 @@ class SegmentScene:
     config: SyntheticSceneConfig
     seed_key: Tuple[int, ...]
     assets: dict = field(default_factory=dict, repr=False)
+
+
+def split_code(split: str) -> int:
+    """The seed word of a split: :data:`SPLIT_CODES`, or ``2 + crc32(name)`` for another name
+    (lower-case letters, digits and ``_``; not ``test``, OpenLane's folder of frame lists), so
+    every split draws its own scenes."""
+    if split in SPLIT_CODES:
+        return SPLIT_CODES[split]
+    if not isinstance(split, str) or not _SPLIT_NAME.match(split) or split == 'test':
+        raise ValueError(f'split must be "training", "validation" or a name of lower-case '
+                         f'letters, digits and "_" other than "test" (e.g. '
+                         f'"validation_shifted"), got {split!r}')
+    return 2 + zlib.crc32(split.encode('utf-8'))
 
 
 def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -202,7 +219,7 @@ def _sample_materials(rng: np.random.Generator, cfg: SyntheticSceneConfig) -> di
         rng.uniform(-cfg.asphalt_tint, cfg.asphalt_tint, 3),
         concrete=rng.uniform(*cfg.concrete_range) * grey +
         rng.uniform(-cfg.concrete_tint, cfg.concrete_tint, 3),
-        verge=np.array([0.18, 0.42, 0.3]) * rng.uniform(*cfg.verge_brightness_range) +
+        verge=np.array(cfg.verge_colour) * rng.uniform(*cfg.verge_brightness_range) +
         rng.uniform(-cfg.verge_tint, cfg.verge_tint, 3),
         white=np.array([0.95, 0.95, 0.95]) * rng.uniform(*cfg.paint_brightness_range),
         yellow=np.array([0.15, 0.72, 0.92]) * rng.uniform(*cfg.paint_brightness_range),
@@ -236,7 +253,7 @@ def sample_segment(seed: int,
 
     Args:
         seed (int): dataset seed.
-        split (str): 'training' or 'validation'.
+        split (str): 'training', 'validation' or another split name (:func:`split_code`).
         index (int): segment index within the split.
         cfg (SyntheticSceneConfig): ranges and probabilities.
         image_size (tuple[int, int]): (width, height) of the rendered images.
@@ -245,12 +262,11 @@ def sample_segment(seed: int,
     Returns:
         SegmentScene: the segment.
     """
-    if split not in SPLIT_CODES:
-        raise ValueError(f'split must be one of {sorted(SPLIT_CODES)}, got "{split}"')
+    code = split_code(split)
     width, height = (int(v) for v in image_size)
     if width < 64 or height < 64:
         raise ValueError(f'image_size must be at least 64 x 64, got {image_size}')
-    seed_key = (int(seed), SPLIT_CODES[split], int(index))
+    seed_key = (int(seed), code, int(index))
     rng = np.random.default_rng(seed_key)
     name = _segment_name(rng)
     base_timestamp = int(rng.integers(150 * 10**15, 160 * 10**15))

@@ -1,0 +1,87 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""Named scene styles: sets of :class:`SyntheticSceneConfig` overrides.
+
+``default`` is the config as it is (the set ``tools/run_demo.py`` trains on). ``shifted`` changes
+what an independent OpenLane-format set would: road textures and materials, shoulders, curbs
+and verges (gravel instead of grass), lighting, the camera (height 1.4-2.4 m, pitch +-3 deg,
+shorter focal lengths) and steeper grades up to tan(5 deg) = 8.7 %. It is the style of the
+demo's second validation split ``validation_shifted`` (docs/data_preparation.md, "Styles").
+
+The grade limit is the HSDF sampler's: its wedge holds heights ``|z| <= x tan(theta)`` at
+forward distance ``x`` with theta = 5 deg (docs/cpu_demo.md), so a road climbing away steeper
+than tan(theta) relative to the ego car is outside the sampled volume by construction. A
+grade is the road's slope in the map frame; the ego car itself drives on a grade, so what the
+camera sees is the difference of two grades, and steep enough sags and crests leave the wedge
+even with every grade within the limit.
+"""
+import math
+from typing import Any, Dict, Optional
+
+from .scene_config import SyntheticSceneConfig, apply_overrides
+
+#: tan(5 deg): the steepest grade of the shifted style (the HSDF sampler's default theta).
+SAMPLER_GRADE_LIMIT = math.tan(math.radians(5.0))
+
+_THREE_DEG = math.radians(3.0)
+
+#: style name -> SyntheticSceneConfig overrides (dotted keys reach into dict fields).
+SCENE_STYLES: Dict[str, Dict[str, Any]] = dict(
+    default={},
+    shifted={
+        # road surface: lighter, worn asphalt with coarser texture, more repairs, dark tracks
+        'asphalt_range': (0.42, 0.62),
+        'asphalt_tint': 0.04,
+        'concrete_range': (0.62, 0.8),
+        'texture_strength_range': (0.12, 0.24),
+        'patch_strength_range': (0.1, 0.22),
+        'albedo_blob_size': 6.0,
+        'albedo_blob_width': 1.5,
+        'repair_patch_spacing': 25.0,
+        'tyre_track_albedo_range': (-0.12, -0.03),
+        # cross-section: narrow shoulders, fewer edge lines and curbs, gravel verges
+        'shoulder_range': (0.1, 1.0),
+        'no_edge_line_shoulder': 0.1,
+        'edge_line_probability': 0.6,
+        'curb_probability': 0.3,
+        'curb_width_range': (0.15, 0.3),
+        'sidewalk_range': (0.8, 2.0),
+        'verge_range': (2.0, 6.0),
+        'verge_colour': (0.36, 0.44, 0.5),
+        'verge_brightness_range': (0.6, 1.1),
+        'side_slope_range': (-0.3, 0.45),
+        # lighting: more dusk, brighter and darker days, harder shadows, more shade casters
+        'weather_probabilities': dict(day=0.4, dusk=0.25, night=0.15, fog=0.1, rain=0.1),
+        'weather_ranges.day.ambient': (0.75, 1.3),
+        'weather_ranges.day.sun_shadows': (0.5, 1.0),
+        'weather_ranges.dusk.ambient': (0.45, 0.7),
+        'tree_density_range': (3.0, 12.0),
+        'pole_density_range': (1.0, 5.0),
+        # camera: height 1.4-2.4 m, pitch +-3 deg, wider fields of view
+        'camera_height_range': (1.4, 2.4),
+        'camera_pitch_range': (-_THREE_DEG, _THREE_DEG),
+        'camera_roll_range': (-0.02, 0.02),
+        'focal_to_width': 0.9,
+        'focal_jitter_range': (0.85, 1.15),
+        # vertical alignment: more and sharper crests and sags, grades up to tan(5 deg)
+        'max_grade': SAMPLER_GRADE_LIMIT,
+        'vertical_curve_probability': 0.6,
+        'initial_grade_range': (-0.05, 0.05),
+        'strong_grade_change_range': (0.06, 0.14),
+        'strong_vertical_curve_length_range': (30.0, 90.0),
+    })
+
+
+def style_config(style: str, base: Optional[SyntheticSceneConfig] = None) -> SyntheticSceneConfig:
+    """The scene config of a named style.
+
+    Args:
+        style (str): a key of :data:`SCENE_STYLES`.
+        base (SyntheticSceneConfig, optional): the config the overrides apply to (defaults).
+
+    Returns:
+        SyntheticSceneConfig: the validated config.
+    """
+    if style not in SCENE_STYLES:
+        raise ValueError(f'unknown scene style {style!r}; expected one of '
+                         f'{sorted(SCENE_STYLES)}')
+    return apply_overrides(base or SyntheticSceneConfig(), SCENE_STYLES[style])
