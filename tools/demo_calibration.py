@@ -111,7 +111,10 @@ def _time_validation(model, cfg, loader, batches: int):
     """(first batch s, later batch s, their frames, metric aggregation s) of validation."""
     import torch
     from mmengine.evaluator import Evaluator
-    evaluator = Evaluator(copy.deepcopy(cfg.val_evaluator))
+    metrics = copy.deepcopy(cfg.val_evaluator)
+    for metric in metrics if isinstance(metrics, list) else [metrics]:
+        metric.pop('scenario_lists', None)  # a few frames: the lists would only warn
+    evaluator = Evaluator(metrics)
     evaluator.dataset_meta = loader.dataset.metainfo
     model.eval()
     times, counts = [], []

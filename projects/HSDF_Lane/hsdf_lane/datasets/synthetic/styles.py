@@ -5,11 +5,12 @@
 what an independent OpenLane-format set would: road textures and materials, shoulders, curbs
 and verges (gravel instead of grass), lighting, the camera (height 1.4-2.4 m, pitch +-3 deg,
 shorter focal lengths) and steeper grades up to tan(5 deg) = 8.7 %. It is the style of the
-demo's second validation split ``validation_shifted`` (docs/data_preparation.md, "Styles").
+demo's second validation split ``validation_shifted`` (docs/data_preparation.md, "Styles and
+extra validation splits").
 
-The grade limit is the HSDF sampler's: its wedge holds heights ``|z| <= x tan(theta)`` at
-forward distance ``x`` with theta = 5 deg (docs/cpu_demo.md), so a road climbing away steeper
-than tan(theta) relative to the ego car is outside the sampled volume by construction. A
+The grade limit is the HSDF sampler's: its wedge holds heights ``|z| <= y tan(theta)`` at
+forward distance ``y`` with theta = 5 deg, so a road climbing away steeper than tan(theta)
+relative to the ego car is outside the sampled volume by construction. A
 grade is the road's slope in the map frame; the ego car itself drives on a grade, so what the
 camera sees is the difference of two grades, and steep enough sags and crests leave the wedge
 even with every grade within the limit.
