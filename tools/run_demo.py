@@ -156,6 +156,10 @@ def size_schedule(cfg, args, run_start: float, options: dict) -> dict:
     """Calibrate, plan the schedule that fits what is left of the budget and apply it."""
     from demo_budget import plan_schedule, safety_margin
     from demo_calibration import apply_schedule, calibrate, run_costs, warmup_scheduler
+    used = time.perf_counter() - run_start
+    if used >= args.time_budget:
+        raise SystemExit(f'run_demo.py: --time-budget {args.time_budget:.0f} s was used up '
+                         f'({used:.0f} s) before the calibration (dataset generation, imports)')
     print(f'==> --time-budget {args.time_budget:.0f} s: calibrating ({args.calibration_iters} '
           'training iterations after 1 warm-up, 2 validation batches)')
     calibration = calibrate(cfg, iters=args.calibration_iters, seed=cfg.get('randomness',
@@ -165,10 +169,13 @@ def size_schedule(cfg, args, run_start: float, options: dict) -> dict:
     batch = calibration.batch_size
     warmup = warmup_scheduler(cfg)
     elapsed = time.perf_counter() - run_start
-    schedule = plan_schedule(args.time_budget - elapsed, costs, calibration.train_frames, batch,
-                             int(cfg.train_cfg.get('val_interval', 1)),
-                             int(warmup.get('end', 0)) if warmup else 0,
-                             margin_seconds=safety_margin(args.time_budget))
+    try:
+        schedule = plan_schedule(args.time_budget - elapsed, costs, calibration.train_frames,
+                                 batch, int(cfg.train_cfg.get('val_interval', 1)),
+                                 int(warmup.get('end', 0)) if warmup else 0,
+                                 margin_seconds=safety_margin(args.time_budget))
+    except ValueError as error:
+        raise SystemExit(f'run_demo.py: {error}') from None
     apply_schedule(cfg, schedule, calibration.train_frames, options)
     print(f'==> calibrated {costs.seconds_per_iter:.3f} s/iteration, '
           f'{costs.validation_seconds:.1f} s/validation; {elapsed:.0f} s used, schedule: '
