@@ -170,10 +170,7 @@ class HSDFLane(BaseModel):
             outputs under
             ``view_transform``, and ``seg_2d``/``embedding_2d`` when ``with_aux``.
         """
-        if inputs.dim() != 4 or tuple(inputs.shape[-2:]) != self.input_size:
-            raise ValueError(f'HSDFLane: inputs must be (B, 3, {self.input_size[0]}, '
-                             f'{self.input_size[1]}) images, got {tuple(inputs.shape)}')
-        intrinsic, ground2cam = self._cameras(data_samples, inputs)
+        intrinsic, ground2cam = self._checked_cameras(inputs, data_samples)
         feats = self.extract_feat(inputs)
         hsdf_feat = feats[self.hsdf_feature_level]
         geometry = self.view_transform(hsdf_feat, intrinsic, ground2cam)
@@ -215,10 +212,7 @@ class HSDFLane(BaseModel):
         if self.training:
             raise RuntimeError('HSDFLane.forward_inference is the eval-mode path; call '
                                'model.eval() first (training uses _forward)')
-        if inputs.dim() != 4 or tuple(inputs.shape[-2:]) != self.input_size:
-            raise ValueError(f'HSDFLane: inputs must be (B, 3, {self.input_size[0]}, '
-                             f'{self.input_size[1]}) images, got {tuple(inputs.shape)}')
-        intrinsic, ground2cam = self._cameras(data_samples, inputs)
+        intrinsic, ground2cam = self._checked_cameras(inputs, data_samples)
         cache = getattr(self.view_transform, 'camera_cache', None)
         if cache is not None:
             cache.enabled = self._inference_options()['camera_cache']
@@ -240,6 +234,14 @@ class HSDFLane(BaseModel):
         if heatmap is not None:
             outputs['heatmap'] = heatmap
         return {key: value.float() for key, value in outputs.items()}
+
+    def _checked_cameras(self, inputs: Tensor,
+                         data_samples: Optional[SampleList]) -> Tuple[Tensor, Tensor]:
+        """Check the (B, 3, H_in, W_in) input size, then stack the samples' cameras."""
+        if inputs.dim() != 4 or tuple(inputs.shape[-2:]) != self.input_size:
+            raise ValueError(f'HSDFLane: inputs must be (B, 3, {self.input_size[0]}, '
+                             f'{self.input_size[1]}) images, got {tuple(inputs.shape)}')
+        return self._cameras(data_samples, inputs)
 
     @staticmethod
     def _cameras(data_samples: Optional[SampleList], inputs: Tensor) -> Tuple[Tensor, Tensor]:
