@@ -171,16 +171,7 @@ class HSDFLane(BaseModel):
             ``view_transform``, and ``seg_2d``/``embedding_2d`` when ``with_aux``.
         """
         intrinsic, ground2cam = self._checked_cameras(inputs, data_samples)
-        feats = self.extract_feat(inputs)
-        hsdf_feat = feats[self.hsdf_feature_level]
-        geometry = self.view_transform(hsdf_feat, intrinsic, ground2cam)
-        heatmap = (self.heatmap_head(geometry['features'])
-                   if self.heatmap_head is not None else None)
-        bev_pos = self.lspe(heatmap, geometry['height'])
-        bev_feat = self.transformer(list(feats), geometry['height'], bev_pos, intrinsic,
-                                    ground2cam, self.input_size,
-                                    hsdf_feat=geometry['features'])
-        outputs = dict(self.lane_head(bev_feat))
+        outputs, geometry, heatmap, hsdf_feat = self._run_stages(inputs, intrinsic, ground2cam)
         outputs.update(height=geometry['height'], view_transform=geometry)
         if heatmap is not None:
             outputs['heatmap'] = heatmap
@@ -217,23 +208,43 @@ class HSDFLane(BaseModel):
         if cache is not None:
             cache.enabled = self._inference_options()['camera_cache']
         with fast_inference_context(self, inputs, enabled=fast) as images:
-            feats = self.extract_feat(images)
-            hsdf_feat = feats[self.hsdf_feature_level]
-            if hasattr(self.view_transform, 'forward_inference'):
-                geometry = self.view_transform(hsdf_feat, intrinsic, ground2cam, inference=True)
-            else:
-                geometry = self.view_transform(hsdf_feat, intrinsic, ground2cam)
-            heatmap = (self.heatmap_head(geometry['features'])
-                       if self.heatmap_head is not None else None)
-            bev_pos = self.lspe(heatmap, geometry['height'])
-            bev_feat = self.transformer(list(feats), geometry['height'], bev_pos, intrinsic,
-                                        ground2cam, self.input_size,
-                                        hsdf_feat=geometry['features'], inference=True)
-            outputs = dict(self.lane_head(bev_feat, inference=True))
+            outputs, geometry, heatmap, _ = self._run_stages(images, intrinsic, ground2cam,
+                                                             inference=True)
         outputs['height'] = geometry['height']
         if heatmap is not None:
             outputs['heatmap'] = heatmap
         return {key: value.float() for key, value in outputs.items()}
+
+    def _run_stages(self, inputs: Tensor, intrinsic: Tensor, ground2cam: Tensor,
+                    inference: bool = False) -> Tuple[Dict[str, Tensor], dict, Optional[Tensor],
+                                                      Tensor]:
+        """Backbone -> view transform -> heatmap + LSPE -> transformer -> BEV lane head.
+
+        Args:
+            inputs (Tensor): (B, 3, H_in, W_in) normalised images.
+            intrinsic (Tensor): (B, 3, 3) K of the network input.
+            ground2cam (Tensor): (B, 4, 4) ground -> camera transforms.
+            inference (bool): run the stages' exact inference variants (eval mode only; the
+                view transforms without one run as in training).
+
+        Returns:
+            tuple: the lane head's outputs (dict of (B, k, H, W)), the view-transform outputs
+            (dict with ``height`` (B, 1, H, W) and ``features``), the heatmap (B, 1, H, W) or
+            None without a heatmap head, and the HSDF-level image feature (B, C, h, w).
+        """
+        stage_args = dict(inference=True) if inference else {}
+        feats = self.extract_feat(inputs)
+        hsdf_feat = feats[self.hsdf_feature_level]
+        view_args = stage_args if hasattr(self.view_transform, 'forward_inference') else {}
+        geometry = self.view_transform(hsdf_feat, intrinsic, ground2cam, **view_args)
+        heatmap = (self.heatmap_head(geometry['features'])
+                   if self.heatmap_head is not None else None)
+        bev_pos = self.lspe(heatmap, geometry['height'])
+        bev_feat = self.transformer(list(feats), geometry['height'], bev_pos, intrinsic,
+                                    ground2cam, self.input_size,
+                                    hsdf_feat=geometry['features'], **stage_args)
+        outputs = dict(self.lane_head(bev_feat, **stage_args))
+        return outputs, geometry, heatmap, hsdf_feat
 
     def _checked_cameras(self, inputs: Tensor,
                          data_samples: Optional[SampleList]) -> Tuple[Tensor, Tensor]:
