@@ -310,6 +310,7 @@ class BaseLaneDataset(BaseDataset):
         if not self._fully_initialized:
             self.full_init()
         skipped: List[str] = []
+        failed = set()
         candidate = idx
         for _ in range(self.max_refetch + 1):
             self._load_failure = None
@@ -323,11 +324,23 @@ class BaseLaneDataset(BaseDataset):
                     raise RuntimeError(f'{self.describe()}: the test pipeline returned None for '
                                        f'frame {candidate}')
             else:
+                failed.add(candidate)
                 skipped.append(self.get_data_info(candidate)['file_path'])
-            candidate = (candidate + 1) % len(self) if self.test_mode else self._rand_another()
+            if len(failed) >= len(self):
+                break
+            candidate = ((candidate + 1) % len(self) if self.test_mode else
+                         self._random_replacement(failed))
         raise LaneDataError(f'{self.describe()}: no frame could be loaded after '
                             f'{self.max_refetch} replacements (max_refetch); last error: '
                             f'{self._load_failure}')
+
+    def _random_replacement(self, failed: set) -> int:
+        """A random frame index (mmengine's ``_rand_another``) other than the frames that
+        failed to load during this ``__getitem__`` call (``failed`` is smaller than the set)."""
+        while True:
+            candidate = self._rand_another()
+            if candidate not in failed:
+                return candidate
 
     @staticmethod
     def _mark_replacement(data: Any, skipped: List[str]) -> None:
