@@ -16,7 +16,12 @@ counted by mmengine's ``FlopAnalyzer`` (one fused multiply-add = one "flop", the
 the paper's Table S-eff) for the training graph (with and without the 2D head) and the exact
 path; neither count includes the bilinear sampling (``grid_sample`` / the tap gathers).
 
-The official model's CPU latency is not measured here (its code needs a CUDA op); the figures
+With ``--official-source DIR`` (a clone of the official HSDF-Lane code) the official model is
+built from that source (``tools/benchmarks/official_reference.py``: a pure-PyTorch stand-in for
+its CUDA deformable-attention op, mmdet's ResNet-50 where torchvision cannot be imported,
+``train=False`` so its 2D head is not run) and timed in the same rounds as our paths on the same
+image and camera: its forward, split into backbone, heatmap head, transformer and lane head (the
+children it calls), the rest of its forward counted as view transform. Without it, the figures
 printed next to ours are quoted from docs/benchmarks.md "Model" (a quiet 2-core machine,
 2 threads: official base 8.93 s, FPN 4.15 s; ours before this path 12.10 s / 4.64 s with the
 paper switches, base 10.94 s with the official switches) and labelled as such, with the exact
@@ -29,7 +34,7 @@ paper's protocol, ``--warmup 100 --repeats 500``.
 Usage:
     python tools/benchmarks/benchmark_model.py [--models base fpn] [--repeats 3] [--threads 2]
         [--paths before exact fast] [--official] [--device cpu|cuda] [--warmup 1] [--fp16]
-        [--no-macs]
+        [--no-macs] [--official-source DIR [--official-checkpoint base=PATH fpn=PATH]]
 
 torch, mmengine and the plugin are imported after the arguments are parsed; the MAC counter of
 the training graph is ``tools/benchmarks/model_macs.py``.
@@ -43,10 +48,13 @@ import statistics
 import sys
 import time
 from collections import defaultdict
-from typing import TYPE_CHECKING, Dict, List, Sequence
+from typing import TYPE_CHECKING, Dict, List, Optional, Sequence
 
 if osp.dirname(osp.abspath(__file__)) not in sys.path:
     sys.path.insert(0, osp.dirname(osp.abspath(__file__)))
+
+from official_reference import (OFFICIAL_STAGES, build_official_model,  # noqa: E402
+                                official_camera)
 
 if TYPE_CHECKING:
     from torch import nn
@@ -59,7 +67,8 @@ STAGE_ORDER = ('backbone', 'view transform', 'heatmap + LSPE', 'transformer', 'l
                'post-processing')
 PATHS = dict(before=dict(inference_path='training_graph'), exact=dict(),
              fast=dict(fast=True))
-PATH_LABELS = dict(before='before (training graph)', exact='exact path', fast='fast path')
+PATH_LABELS = dict(before='before (training graph)', exact='exact path', fast='fast path',
+                   official='official model')
 # Quoted, not measured by this tool (docs/benchmarks.md "Model"): CPU, batch 1, 600 x 800,
 # 2 threads, one quiet 2-core machine; the official model from its unmodified source with a
 # pure-PyTorch deformable attention, eval-mode forward without the 2D head; ours = this
@@ -74,17 +83,24 @@ STAGE_HEADERS = dict(zip(STAGE_ORDER, ('backbone', 'view tr.', 'heatmap+LSPE', '
 class StageTimer:
     """Accumulates wall and process CPU time per stage (forward hooks on the children)."""
 
-    def __init__(self, model: nn.Module, sync: bool = False) -> None:
+    def __init__(self, model: nn.Module, sync: bool = False,
+                 stages: Dict[str, str] = STAGES) -> None:
         import torch
+        from torch import nn
         self.times: Dict[str, float] = defaultdict(float)
         self.cpu_times: Dict[str, float] = defaultdict(float)
         self._sync = torch.cuda.synchronize if sync else (lambda: None)
         self._start: Dict[str, tuple] = {}
+        self._stages = stages
         for name, child in model.named_children():
-            if name in STAGES:
-                child.register_forward_pre_hook(self._pre_hook(name))
-                child.register_forward_hook(self._post_hook(name))
-        post = model.post_processor
+            if name in stages:  # a ModuleList is never called: time its members
+                members = list(child) if isinstance(child, nn.ModuleList) else [child]
+                for member in members:
+                    member.register_forward_pre_hook(self._pre_hook(name))
+                    member.register_forward_hook(self._post_hook(name))
+        post = getattr(model, 'post_processor', None)
+        if post is None:  # the official model: no post-processing in its forward
+            return
         original = post.__call__.__func__
 
         def timed_call(processor, outputs):
@@ -110,8 +126,8 @@ class StageTimer:
         def hook(module, args, output):
             self._sync()
             start, cpu_start = self._start[name]
-            self.times[STAGES[name]] += time.perf_counter() - start
-            self.cpu_times[STAGES[name]] += time.process_time() - cpu_start
+            self.times[self._stages[name]] += time.perf_counter() - start
+            self.cpu_times[self._stages[name]] += time.process_time() - cpu_start
         return hook
 
 
@@ -139,28 +155,54 @@ def count_exact_macs(model: nn.Module, images, samples):
                               for name, _ in model.named_children()}
 
 
-def time_paths(model, images, samples, paths: Sequence[str], repeats: int, warmup: int,
-               cuda: bool) -> Dict[str, dict]:
-    """Run ``predict`` on every path (runs interleaved); medians of the totals and stages."""
+def _timed(run, timer: StageTimer, cuda: bool) -> dict:
+    """One timed call of ``run``: wall and process CPU time, in total and per stage."""
     import torch
+    timer.clear()
+    if cuda:
+        torch.cuda.synchronize()
+    start, cpu_start = time.perf_counter(), time.process_time()
+    output = run()
+    if cuda:
+        torch.cuda.synchronize()
+    return dict(wall=time.perf_counter() - start, cpu=time.process_time() - cpu_start,
+                stages=dict(timer.times), cpu_stages=dict(timer.cpu_times), output=output)
+
+
+def time_paths(model, images, samples, paths: Sequence[str], repeats: int, warmup: int,
+               cuda: bool, official: Optional[tuple] = None) -> Dict[str, dict]:
+    """Run ``predict`` on every path (runs interleaved); medians of the totals and stages.
+
+    ``official``: ``(model, (intrinsic, road2cam))`` of the official model, timed in the same
+    rounds (forward only; its view transform is what its timed children leave of the total).
+    """
     timer = StageTimer(model, sync=cuda)
     runs: Dict[str, List[dict]] = {path: [] for path in paths}
+    calls = {}
+    for path in paths:
+        def predict(path=path):
+            model.test_cfg = dict(PATHS[path])
+            return model.predict(images, [s.clone() for s in samples])
+        calls[path] = (predict, timer)
+    if official is not None:
+        official_model, cameras = official
+        runs['official'] = []
+        calls['official'] = (lambda: official_model(images, *cameras),
+                             StageTimer(official_model, sync=cuda, stages=OFFICIAL_STAGES))
     for _ in range(warmup):
-        for path in paths:
-            model.test_cfg = dict(PATHS[path])
-            model.predict(images, [s.clone() for s in samples])
+        for run, _timer in calls.values():
+            run()
     for _ in range(repeats):
-        for path in paths:
-            model.test_cfg = dict(PATHS[path])
-            timer.clear()
-            if cuda:
-                torch.cuda.synchronize()
-            start, cpu_start = time.perf_counter(), time.process_time()
-            predicted = model.predict(images, [s.clone() for s in samples])
-            runs[path].append(dict(wall=time.perf_counter() - start,
-                                   cpu=time.process_time() - cpu_start,
-                                   stages=dict(timer.times), cpu_stages=dict(timer.cpu_times),
-                                   height=predicted[0].pred_height_map.height.float().cpu()))
+        for path, (run, path_timer) in calls.items():
+            record = _timed(run, path_timer, cuda)
+            output = record.pop('output')
+            if path == 'official':
+                for key, total in (('stages', 'wall'), ('cpu_stages', 'cpu')):
+                    record[key]['view transform'] = record[total] - sum(record[key].values())
+                record['height'] = output[1].float().cpu()
+            else:
+                record['height'] = output[0].pred_height_map.height.float().cpu()
+            runs[path].append(record)
     model.test_cfg = None
     result = {}
     for path, path_runs in runs.items():
@@ -178,7 +220,8 @@ def time_paths(model, images, samples, paths: Sequence[str], repeats: int, warmu
 
 def benchmark(name: str, repeats: int, official: bool, device: str = 'cpu', warmup: int = 1,
               fp16: bool = False, paths: Sequence[str] = tuple(PATHS),
-              macs: bool = True) -> None:
+              macs: bool = True, official_source: Optional[str] = None,
+              official_weights: Optional[str] = None) -> None:
     """Time ``predict`` of one model base on each path per stage, count MACs; print tables."""
     import torch
     from model_macs import count_macs
@@ -195,11 +238,17 @@ def benchmark(name: str, repeats: int, official: bool, device: str = 'cpu', warm
     images, samples = create_lane_inputs(cfg.bev_grid, cfg.input_size, batch_size=1)
     images = images.to(device)
     cuda = torch.device(device).type == 'cuda'
+    reference, notes = None, {}
+    if official_source is not None:
+        official_model, notes = build_official_model(official_source, name, official_weights)
+        cameras = official_camera(samples[0].intrinsic, samples[0].ground2cam)
+        reference = (official_model.to(device), tuple(camera.to(device) for camera in cameras))
     autocast = (torch.autocast(device_type=torch.device(device).type, dtype=torch.float16)
                 if fp16 else contextlib.nullcontext())
     with torch.no_grad():
         with autocast:
-            results = time_paths(model, images, samples, paths, repeats, warmup, cuda)
+            results = time_paths(model, images, samples, paths, repeats, warmup, cuda,
+                                 reference)
         if macs:
             macs_aux, per_module = count_macs(model, images, samples, with_aux=True)
             macs_before, _ = count_macs(model, images, samples, with_aux=False)
@@ -212,11 +261,14 @@ def benchmark(name: str, repeats: int, official: bool, device: str = 'cpu', warm
           f'warm-up, paths interleaved')
     if 'fast' in paths:
         print(f'fast path here: {fast_mode_description(images.device)}')
+    if reference is not None:
+        print(f'official model: {official_source} built with train=False (no 2D head), '
+              f'forward only; ' + '; '.join(f'{key}: {value}' for key, value in notes.items()))
     header = ''.join(f'{STAGE_HEADERS[stage]:>15}' for stage in STAGE_ORDER)
     for clock, total_key, stage_key in (('wall', 'wall', 'stages'),
                                         ('CPU', 'cpu', 'cpu_stages')):
         print(f'{clock + " time (s)":<26}{"total":>8}{header}')
-        for path in paths:
+        for path in results:
             row = results[path]
             stages = ''.join(f'{row[stage_key][stage]:15.3f}' for stage in STAGE_ORDER)
             print(f'  {PATH_LABELS[path]:<24}{row[total_key]:8.3f}{stages}')
@@ -228,13 +280,20 @@ def benchmark(name: str, repeats: int, official: bool, device: str = 'cpu', warm
                                 .max())
             print(f'{path} / before, same process: wall {wall:.3f}, CPU {cpu:.3f}; max '
                   f'|height - before| {height_diff:.2e} m (random weights)')
-            if device == 'cpu' and (name, official) in QUOTED:
+            if reference is None and device == 'cpu' and (name, official) in QUOTED:
                 quoted = QUOTED[(name, official)]
                 implied = quoted['before'] * wall
                 print(f'  official model: {quoted["official"]:.2f} s (quoted, not measured in '
                       f'this run: quiet 2-core machine, 2 threads, where ours before took '
                       f'{quoted["before"]:.2f} s); {path} at this wall ratio there: '
                       f'{implied:.2f} s = {implied / quoted["official"]:.2f} x official')
+    if reference is not None:
+        measured = results['official']['wall']
+        for path in paths:
+            forward = results[path]['wall'] - results[path]['stages']['post-processing']
+            print(f'{path} / official model, same process (measured): predict '
+                  f'{results[path]["wall"] / measured:.3f}x, forward without post-processing '
+                  f'{forward / measured:.3f}x ({forward:.3f} s vs {measured:.3f} s)')
     if 'fast' in paths and 'exact' in paths:
         height_diff = float((results['fast']['height'] - results['exact']['height']).abs().max())
         print(f'fast vs exact: max |height difference| {height_diff:.2e} m (random weights)')
@@ -262,6 +321,12 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('--paths', nargs='+', default=list(PATHS), choices=list(PATHS),
                         help='inference paths to time side by side (default: all)')
     parser.add_argument('--no-macs', action='store_true', help='skip the MAC counts')
+    parser.add_argument('--official-source', metavar='DIR',
+                        help='a clone of the official HSDF-Lane code: time its model in the '
+                        'same rounds (tools/benchmarks/official_reference.py)')
+    parser.add_argument('--official-checkpoint', nargs='+', default=[], metavar='ARCH=PATH',
+                        help='official weights per model, e.g. base=ckpt.pth (default: random '
+                        'weights; timing does not depend on them)')
     return parser.parse_args()
 
 
@@ -273,9 +338,10 @@ def main() -> None:
     import projects.HSDF_Lane.hsdf_lane  # noqa: F401  (registers the modules)
     torch.set_num_threads(args.threads)
     init_default_scope('mmdet3d')
+    weights = dict(item.split('=', 1) for item in args.official_checkpoint)
     for name in args.models:
         benchmark(name, args.repeats, args.official, args.device, args.warmup, args.fp16,
-                  args.paths, not args.no_macs)
+                  args.paths, not args.no_macs, args.official_source, weights.get(name))
 
 
 if __name__ == '__main__':
