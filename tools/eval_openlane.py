@@ -13,7 +13,8 @@ same relative paths; ``--test-list`` takes OpenLane's list format (one
 GT JSON is evaluated and every prediction must have a GT. The output JSON has F1, recall,
 precision, category_accuracy (fractions), x/z_error_close/far (metres), the raw sums
 (recall_tp, precision_tp, category_hits, gt_count, pred_count, match_count), frames and the
-fast-path report (``fallbacks``, ``branches``; see ``docs/evaluation.md``).
+fast-path report (``fallbacks``, ``branches``; see ``docs/evaluation.md``). ``--gt-cache`` keeps
+the decoded GT in one ``.npz`` for repeated evaluations against the same GT.
 
 Only the torch-free core (:mod:`projects.HSDF_Lane.hsdf_lane_core`) is imported: no torch,
 mmengine or mmdet3d, so the CLI and its workers start in a fraction of a second.
@@ -68,6 +69,11 @@ def parse_args(argv=None) -> argparse.Namespace:
                         default=32,
                         help='frames read and scored together (one task of a worker)')
     parser.add_argument('--per-frame', help='also write one JSON line per frame to this file')
+    parser.add_argument('--gt-cache',
+                        metavar='FILE.npz',
+                        help='keep the decoded GT in this file and read it instead of the GT '
+                        'JSON while every listed GT file keeps its size and modification time '
+                        '(repeated evaluations against one GT; docs/evaluation.md)')
     parser.add_argument('--no-progress', action='store_true', help='hide the progress bar')
     parser.add_argument('--out', required=True, help='output JSON file')
     return parser.parse_args(argv)
@@ -92,7 +98,8 @@ def main(argv=None) -> int:
                                                workers=args.workers,
                                                chunk_size=args.chunk_size,
                                                progress=not args.no_progress,
-                                               on_frame=write_frame if per_frame else None)
+                                               on_frame=write_frame if per_frame else None,
+                                               gt_cache=args.gt_cache)
     except (OpenLaneInputError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
@@ -104,6 +111,9 @@ def main(argv=None) -> int:
             f'note: {len(plan.ignored_predictions)} prediction files are not in '
             f'{args.test_list} and were ignored',
             file=sys.stderr)
+    if plan.gt_cache is not None:
+        reason = f' ({plan.gt_cache.reason})' if plan.gt_cache.reason else ''
+        print(f'GT cache {args.gt_cache}: {plan.gt_cache.action}{reason}', file=sys.stderr)
     metrics = dict(metrics, mode=args.mode, fallbacks=plan.fallbacks, branches=plan.paths)
     print(format_table(metrics, RATE_KEYS, METRE_KEYS, COUNT_KEYS))
     print(format_counts(plan.fallbacks, plan.paths))

@@ -43,3 +43,21 @@ def test_tiny_run_prints_rows_and_labels_quoted_kit(tmp_path):
     assert len(rows) == 4  # both settings, printed live and in the final table
     assert labels.count('in-process') == 2
     assert 'F1 of this set 1.0000' in done.stdout
+
+
+def test_gt_cache_settings_are_timed_after_the_run_that_writes_the_cache(tmp_path):
+    """--gt-cache: the cached settings give the same metrics (the script checks) and the
+    writing run is a row of its own."""
+    env = dict(os.environ, PYTHONPATH=REPO_ROOT)
+    done = subprocess.run([sys.executable, SCRIPT, '--frames', '3', '--workers', '0',
+                           '--repeats', '1', '--work-dir', str(tmp_path), '--gt-cache'],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+                          timeout=300)
+    assert done.returncode == 0, done.stdout
+    rows = [line for line in done.stdout.splitlines() if line.strip().startswith('3 ')]
+    labels = [row.split()[2] for row in rows]
+    assert labels.count('in-process') == labels.count('in-process+cache') == 2
+    assert labels.count('writes') == 2  # "writes cache"
+    assert (tmp_path / 'frames_3' / 'gt_cache.npz').is_file()
+    assert bench.cli_command(str(tmp_path), 0, 'out.json', gt_cache=True)[-2:] == [
+        '--gt-cache', str(tmp_path / 'gt_cache.npz')]

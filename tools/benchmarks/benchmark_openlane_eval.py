@@ -20,7 +20,9 @@ with the old method names bound to the same C++ methods (no extra Python call pe
 NumPy >= 1.24 dropped ``np.int``, which the runner restores as ``int``.
 
 ``--baseline PATH`` also times another checkout's ``tools/eval_openlane.py`` (before / after
-a change). The settings of a set are timed round-robin (one run of each, ``--repeats`` times), so
+a change). ``--gt-cache`` adds every ``--workers`` setting reading the decoded GT from
+``eval_openlane.py --gt-cache`` (written by one run before, timed as "writes cache"). The
+settings of a set are timed round-robin (one run of each, ``--repeats`` times), so
 that load from other processes spreads over all of them.
 
 Example::
@@ -191,12 +193,19 @@ KIT_KEYS = ('F1', 'recall', 'precision', 'category_accuracy', 'x_error_close', '
             'z_error_close', 'z_error_far', 'recall_tp', 'precision_tp', 'category_hits',
             'gt_count', 'pred_count', 'match_count')
 def cli_command(root: str, workers: int, out: str,
-                script: str = osp.join(REPO_ROOT, 'tools', 'eval_openlane.py')) -> list:
-    """The CLI call (``script``: this checkout's or a baseline's) that evaluates ``root``."""
+                script: str = osp.join(REPO_ROOT, 'tools', 'eval_openlane.py'),
+                gt_cache: bool = False) -> list:
+    """The CLI call (``script``: this checkout's or a baseline's) that evaluates ``root``;
+    ``gt_cache``: with ``--gt-cache <root>/gt_cache.npz``."""
     return [sys.executable, script] + [
         '--gt-dir', osp.join(root, 'gt'), '--pred-dir', osp.join(root, 'pred'), '--test-list',
         osp.join(root, 'test_list.txt'), '--workers', str(workers), '--no-progress', '--out', out
-    ]
+    ] + (['--gt-cache', gt_cache_path(root)] if gt_cache else [])
+
+
+def gt_cache_path(root: str) -> str:
+    """The GT cache file of the set under ``root``."""
+    return osp.join(root, 'gt_cache.npz')
 
 
 def kit_command(kit_dir: str, root: str) -> list:
@@ -211,8 +220,11 @@ def time_cli(command: list) -> Tuple[float, float, str]:
     env = dict(os.environ, PYTHONPATH=REPO_ROOT)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    done = subprocess.run(command, stdout=subprocess.PIPE, text=True, check=True, env=env)
+    done = subprocess.run(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          env=env)
     wall = time.perf_counter() - start
+    if done.returncode:
+        raise RuntimeError(f'{" ".join(command)} exited with {done.returncode}:\n{done.stderr}')
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), \
         done.stdout
@@ -288,10 +300,10 @@ def quoted_kit(num_frames: int) -> KitFigure:
 
 def time_settings(root: str, settings: list, repeats: int) -> list:
     """Best / median wall, median CPU, peak memory and metrics of each CLI setting
-    ``(workers, script)``, timed round-robin."""
+    ``(workers, script, gt_cache)``, timed round-robin (the GT cache written before)."""
     commands = [
-        cli_command(root, workers, osp.join(root, f'metrics_{idx}.json'), script)
-        for idx, (workers, script) in enumerate(settings)
+        cli_command(root, workers, osp.join(root, f'metrics_{idx}.json'), script, cached)
+        for idx, (workers, script, cached) in enumerate(settings)
     ]
     runs = [[] for _ in settings]
     for _ in range(repeats):
@@ -333,10 +345,18 @@ def bench_set(args, work_dir: str, num_frames: int) -> list:
         write_set(root, num_frames)
     size = _gt_megabytes(root)
     ours = osp.join(REPO_ROOT, 'tools', 'eval_openlane.py')
-    settings = [(workers, ours) for workers in args.workers]
+    settings = [(workers, ours, False) for workers in args.workers]
+    if args.gt_cache:
+        settings += [(workers, ours, True) for workers in args.workers]
     if args.baseline:
-        settings += [(w, args.baseline) for w in (args.baseline_workers or args.workers)]
-    timings, reference = {}, None
+        settings += [(w, args.baseline, False) for w in (args.baseline_workers or args.workers)]
+    timings, reference, write = {}, None, None
+    if args.gt_cache:  # the first run decodes the JSON and writes the cache: timed once
+        if osp.exists(gt_cache_path(root)):
+            os.remove(gt_cache_path(root))
+        command = cli_command(root, 0, osp.join(root, 'metrics_write.json'), ours, True)
+        wall, cpu, _ = time_cli(command)
+        write = dict(best=wall, median=wall, cpu=cpu, peak=float('nan'))
     for setting, timing in zip(settings, time_settings(root, settings, args.repeats)):
         metrics = {key: timing['metrics'][key] for key in KIT_KEYS + ('frames', )}
         reference = reference or metrics
@@ -348,9 +368,11 @@ def bench_set(args, work_dir: str, num_frames: int) -> list:
            if args.kit else quoted_kit(num_frames))
     rows = [
         _row(num_frames, size, ('baseline ' if script != ours else '') +
-             workers_label(workers, script != ours), timing, kit)
-        for (workers, script), timing in timings.items()
+             workers_label(workers, script != ours) + ('+cache' if cached else ''), timing, kit)
+        for (workers, script, cached), timing in timings.items()
     ]
+    if write is not None:
+        rows.append(_row(num_frames, size, 'writes cache', write, kit))
     branches = timings[settings[0]]['metrics'].get('branches', {})
     rows.append(f'{"":>6} official kit ({kit.label}): {kit.seconds[0]:.2f}'
                 f'{"" if kit.seconds[0] == kit.seconds[1] else f"-{kit.seconds[1]:.2f}"} s, '
@@ -374,6 +396,10 @@ def main() -> None:
     parser.add_argument('--baseline',
                         help="another checkout's tools/eval_openlane.py, timed alongside")
     parser.add_argument('--work-dir', help='where to write the sets (default: a temp dir)')
+    parser.add_argument('--gt-cache', action='store_true',
+                        help='also time --gt-cache (settings "+cache": the decoded GT read from '
+                        'the cache; "writes cache": the one run that decoded the JSON and wrote '
+                        'it, timed once, peak memory not measured)')
     args = parser.parse_args()
     work_dir = args.work_dir or tempfile.mkdtemp(prefix='openlane_bench_')
     print(f'work dir: {work_dir}')

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Callable, Dict, List, NamedTuple, Optional, Se
 
 from .fast_path import merge_counts, take_counts
 
+from .openlane_gt_cache import GTCacheState, load_gt_cache, save_gt_cache
 from .openlane_eval import (OFFICIAL_MODE, FrameBatchResult, LaneGroups, OpenLaneFrameResult,
                             OpenLaneInputError, check_eval_mode, evaluate_frame_batch)
 from .openlane_io import (check_frame_join, frame_key, iter_chunks, json_path, list_json_files,
@@ -37,6 +38,7 @@ class DirEvalPlan(NamedTuple):
     ignored_predictions: List[str]
     fallbacks: Dict[str, int] = {}
     paths: Dict[str, int] = {}
+    gt_cache: Optional[GTCacheState] = None
 
 
 def _name_some(items: Sequence[str]) -> str:
@@ -101,8 +103,10 @@ def plan_dir_eval(gt_dir: str, pred_dir: str, test_list: Optional[str] = None) -
     return DirEvalPlan(frames, extra)
 
 
-def _read_frame(gt_path: str, pred_path: str) -> Tuple[LaneGroups, LaneGroups]:
-    gt = read_gt_groups(gt_path)
+def _read_frame(gt_path: str, pred_path: str,
+                gt: Optional[LaneGroups] = None) -> Tuple[LaneGroups, LaneGroups]:
+    """GT (read from ``gt_path`` unless given, e.g. from the GT cache) and prediction."""
+    gt = read_gt_groups(gt_path) if gt is None else gt
     pred = read_pred_groups(pred_path)
     mismatch = check_frame_join(gt, pred, pred_path)
     if mismatch:
@@ -134,20 +138,27 @@ class _ChunkJob(NamedTuple):
     pred_dir: str
     frames: Sequence[str]
     mode: str
+    cached_gt: Optional[Sequence[LaneGroups]] = None  # the GT of the frames, from the cache
+    return_gt: bool = False  # send the decoded GT back (to write the cache)
 
 
-def _evaluate_chunk(job: _ChunkJob) -> Tuple[FrameBatchResult, Tuple[Dict, Dict]]:
+def _evaluate_chunk(
+        job: _ChunkJob
+) -> Tuple[FrameBatchResult, Tuple[Dict, Dict], Optional[List[LaneGroups]]]:
     """Read the frames of a chunk and score them as one batch (errors name the first bad
-    frame, as a frame-by-frame pass would); also return this process's fast-path counts."""
+    frame, as a frame-by-frame pass would); also return this process's fast-path counts and,
+    when asked, the decoded GT."""
     pred_paths = [json_path(job.pred_dir, frame) for frame in job.frames]
+    cached = job.cached_gt if job.cached_gt is not None else [None] * len(job.frames)
     frames = []
     try:
-        for frame, pred_path in zip(job.frames, pred_paths):
-            frames.append(_read_frame(json_path(job.gt_dir, frame), pred_path))
+        for frame, pred_path, gt in zip(job.frames, pred_paths, cached):
+            frames.append(_read_frame(json_path(job.gt_dir, frame), pred_path, gt))
     except OpenLaneInputError:
         evaluate_frame_batch(frames, job.mode, frame_names=pred_paths)  # earlier errors first
         raise
-    return evaluate_frame_batch(frames, job.mode, frame_names=pred_paths), take_counts()
+    return (evaluate_frame_batch(frames, job.mode, frame_names=pred_paths), take_counts(),
+            [gt for gt, _ in frames] if job.return_gt else None)
 
 
 def _start_pool(workers: int) -> 'Pool':
@@ -167,8 +178,8 @@ def evaluate_openlane_dirs(
     workers: int = 0,
     chunk_size: int = 32,
     progress: bool = True,
-    on_frame: Optional[Callable[[str, OpenLaneFrameResult],
-                                None]] = None) -> Tuple[Dict, DirEvalPlan]:
+    on_frame: Optional[Callable[[str, OpenLaneFrameResult], None]] = None,
+    gt_cache: Optional[str] = None) -> Tuple[Dict, DirEvalPlan]:
     """Evaluate predictions in ``pred_dir`` against ``gt_dir`` (the official kit's
     ``bench_one_submit``), streaming frames through ``workers`` processes.
 
@@ -187,10 +198,15 @@ def evaluate_openlane_dirs(
             workers at most 1 / (4 x workers) of the frames.
         progress (bool): show an mmengine progress bar on stderr.
         on_frame (callable, optional): called as ``on_frame(frame, result)`` in list order.
+        gt_cache (str, optional): a ``.npz`` of the decoded GT (:mod:`.openlane_gt_cache`):
+            read instead of the GT JSON when it holds exactly these frames and files, written
+            (or rewritten) after an evaluation that decoded them; the GT reader's fast-path
+            counts are then those of this run's decoding only.
 
     Returns:
         tuple[dict, DirEvalPlan]: the metrics of :meth:`OpenLaneAccumulator.summary` and the
-        evaluation plan (frames, ignored prediction files, fast-path counts).
+        evaluation plan (frames, ignored prediction files, fast-path counts, what was done
+        with the GT cache).
     """
     check_eval_mode(mode)
     if workers < 0 or chunk_size < 1:
@@ -206,14 +222,23 @@ def evaluate_openlane_dirs(
             balanced = math.ceil(len(plan.frames) / (workers * _CHUNKS_PER_WORKER))
             chunk_size = max(1, min(chunk_size, balanced))
         chunks = list(iter_chunks(plan.frames, chunk_size))
-        jobs = [_ChunkJob(gt_dir, pred_dir, chunk, mode) for chunk in chunks]
+        cached, reason = (load_gt_cache(gt_cache, gt_dir, plan.frames) if gt_cache is not None
+                          else (None, ''))
+        decoded: Optional[List[LaneGroups]] = [] if gt_cache is not None and cached is None \
+            else None
+        starts = range(0, len(plan.frames), chunk_size)
+        jobs = [_ChunkJob(gt_dir, pred_dir, chunk, mode,
+                          cached[start:start + len(chunk)] if cached is not None else None,
+                          decoded is not None) for start, chunk in zip(starts, chunks)]
         if progress and plan.frames:
             from mmengine.utils import ProgressBar  # imported only when shown (~0.1 s)
             bar = ProgressBar(len(plan.frames), file=sys.stderr)
         accumulator = OpenLaneAccumulator()
         outputs = pool.imap(_evaluate_chunk, jobs) if pool else map(_evaluate_chunk, jobs)
-        for chunk, (batch, chunk_counts) in zip(chunks, outputs):
+        for chunk, (batch, chunk_counts, chunk_gt) in zip(chunks, outputs):
             accumulator.add_batch(batch)
+            if decoded is not None:
+                decoded.extend(chunk_gt)
             merge_counts(counts, chunk_counts)
             if on_frame is not None:
                 for frame, result in zip(chunk, batch.frame_results()):
@@ -226,4 +251,13 @@ def evaluate_openlane_dirs(
             pool.join()
     if bar is not None:
         bar.file.write('\n')
-    return accumulator.summary(mode), plan._replace(fallbacks=counts[0], paths=counts[1])
+    cache_state = None
+    if gt_cache is not None:
+        if decoded is None:
+            cache_state = GTCacheState('reused')
+        else:
+            save_gt_cache(gt_cache, gt_dir, plan.frames, decoded)
+            cache_state = (GTCacheState('written') if reason == 'no cache file' else
+                           GTCacheState('rebuilt', reason))
+    return accumulator.summary(mode), plan._replace(fallbacks=counts[0], paths=counts[1],
+                                                    gt_cache=cache_state)
