@@ -1,7 +1,7 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """tools/deployment/pytorch2onnx.py: the CPU demo model (random weights) exported at opset 17
-runs in onnxruntime with every output within 1e-4 of its largest magnitude, its GridSample
-nodes are in the graph, and the NumPy post-processing of the ONNX outputs gives the lanes of
+(the exact inference path by default, the training graph on request) runs in onnxruntime with
+every output within 1e-4 of its largest magnitude, and the NumPy post-processing of the ONNX outputs gives the lanes of
 ``HSDFLane.predict``."""
 import importlib.util
 import os
@@ -70,12 +70,15 @@ def test_cli_reports_parity_and_latency(exported):
     assert 'onnxruntime' in stdout and 'PyTorch' in stdout
 
 
-def test_graph_has_grid_sample_at_opset_17(exported):
-    _, _, out, _ = exported
+def test_graph_is_the_exact_path_at_opset_17(exported):
+    """The default export traces the exact path: its bilinear taps are gathers, no GridSample
+    (which the training graph's samplers export as, see the next test)."""
+    _, _, out, stdout = exported
+    assert 'exact path' in stdout
     graph = onnx.load(str(out))
     assert max(op.version for op in graph.opset_import if op.domain in ('', 'ai.onnx')) == 17
     ops = {node.op_type for node in graph.graph.node}
-    assert 'GridSample' in ops, sorted(ops)
+    assert 'GridSample' not in ops and 'Gather' in ops, sorted(ops)
     assert [i.name for i in graph.graph.input] == ['images', 'intrinsic', 'ground2cam']
     assert [o.name for o in graph.graph.output] == ['seg', 'embedding', 'offset', 'height']
 
@@ -113,3 +116,32 @@ def test_bad_opset_is_refused():
     tool = _load_tool()
     with pytest.raises(ValueError, match='opset'):
         tool.export_onnx(None, 'unused.onnx', opset=15)
+
+
+def test_both_inference_paths_export_with_parity(tmp_path):
+    """The exact path (the CLI's default) and the training graph both export; onnxruntime
+    reproduces each (<= 1e-4 of each output's max) on a camera other than the export's."""
+    tool = _load_tool()
+    torch.manual_seed(0)
+    cfg = Config.fromfile(str(CONFIG))
+    init_default_scope('mmdet3d')
+    model = MODELS.build(cfg.model).eval()
+    images, intrinsic, ground2cam = tool.example_inputs(model, batch_size=1, seed=3)
+    ground2cam[:, 1, 3] -= 0.4
+    for path in tool.EXPORT_PATHS:
+        out = tmp_path / f'{path}.onnx'
+        tool.export_onnx(model, str(out), inference_path=path)
+        ops = {node.op_type for node in onnx.load(str(out)).graph.node}
+        assert ('GridSample' in ops) == (path == 'training_graph'), (path, sorted(ops))
+        detector = tool.OnnxLaneDetector(str(out), dict(cfg.model.post_processor,
+                                                        bev_grid=model.bev_grid), threads=1)
+        maps = detector.run_network(images.numpy(), intrinsic.numpy(), ground2cam.numpy())
+        with torch.no_grad():
+            reference = tool.LaneOnnxWrapper(model, path)(images, intrinsic, ground2cam)
+        for name, expected in zip(tool.OUTPUT_NAMES, reference):
+            expected = expected.numpy()
+            assert np.abs(maps[name] - expected).max() <= 1e-4 * np.abs(expected).max(), (path,
+                                                                                          name)
+    assert model.test_cfg is None or 'camera_cache' not in (model.test_cfg or {})
+    with pytest.raises(ValueError, match='inference_path'):
+        tool.LaneOnnxWrapper(model, 'fast')

@@ -4,7 +4,9 @@
 ``tools/deployment/pytorch2onnx.py`` is the command line; this module holds what it runs, so
 that the command line answers ``--help`` without importing torch (docs/deployment.md):
 
-* :class:`LaneOnnxWrapper`: ``HSDFLane._forward`` as a function of tensors only, the graph
+* :class:`LaneOnnxWrapper`: the network of ``HSDFLane.predict`` as a function of tensors
+  only, by default its exact inference path (``HSDFLane.forward_inference``; the training
+  graph ``HSDFLane._forward`` with ``inference_path='training_graph'``), the graph
   that :func:`export_onnx` writes (inputs ``images`` (B, 3, H, W), ``intrinsic`` (B, 3, 3),
   ``ground2cam`` (B, 4, 4); outputs ``seg``, ``embedding``, ``offset``, ``height``, each
   (B, k, H_bev, W_bev));
@@ -12,9 +14,10 @@ that the command line answers ``--help`` without importing torch (docs/deploymen
 * :func:`verify`: onnxruntime against PyTorch on seeded inputs, lanes after post-processing
   and latencies.
 """
+import contextlib
 import statistics
 import time
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, Iterator, List, Sequence, Tuple
 
 import numpy as np
 import torch
@@ -31,6 +34,7 @@ INPUT_NAMES = ('images', 'intrinsic', 'ground2cam')
 OUTPUT_NAMES = ('seg', 'embedding', 'offset', 'height')
 MIN_OPSET = 16  # GridSample
 RELATIVE_TOLERANCE = 1e-4
+EXPORT_PATHS = ('exact', 'training_graph')
 
 
 class _CameraSample:
@@ -47,18 +51,39 @@ class LaneOnnxWrapper(nn.Module):
 
     Args:
         model (nn.Module): an ``HSDFLane`` in eval mode.
+        inference_path (str): ``'exact'`` (``forward_inference``, what ``predict`` runs) or
+            ``'training_graph'`` (``_forward``); equal up to float rounding.
     """
 
-    def __init__(self, model: nn.Module) -> None:
+    def __init__(self, model: nn.Module, inference_path: str = 'exact') -> None:
         super().__init__()
+        if inference_path not in EXPORT_PATHS:
+            raise ValueError(f'inference_path must be one of {EXPORT_PATHS}, got '
+                             f'{inference_path!r}')
         self.model = model
+        self.inference_path = inference_path
 
     def forward(self, images: torch.Tensor, intrinsic: torch.Tensor,
                 ground2cam: torch.Tensor) -> Tuple[torch.Tensor, ...]:
         """Args: (B, 3, H, W) images, (B, 3, 3) K, (B, 4, 4) ground2cam. Returns the 4 maps."""
         samples = [_CameraSample(k, t) for k, t in zip(intrinsic, ground2cam)]
-        outputs = self.model._forward(images, samples)
+        if self.inference_path == 'exact':
+            outputs = self.model.forward_inference(images, samples)
+        else:
+            outputs = self.model._forward(images, samples)
         return tuple(outputs[name] for name in OUTPUT_NAMES)
+
+
+@contextlib.contextmanager
+def camera_cache_off(model: nn.Module) -> Iterator[None]:
+    """``test_cfg.camera_cache=False`` inside: a trace must compute the camera geometry from
+    its inputs, not bake in a cached camera's."""
+    saved = model.test_cfg
+    model.test_cfg = dict(saved or {}, camera_cache=False)
+    try:
+        yield
+    finally:
+        model.test_cfg = saved
 
 
 def build_model(config: str, checkpoint: str, cfg_options: dict = None) -> Tuple[nn.Module, Config]:
@@ -83,12 +108,13 @@ def example_inputs(model: nn.Module, batch_size: int = 1,
     return images, as_batch(intrinsic), as_batch(ground2cam)
 
 
-def export_onnx(model: nn.Module, path: str, batch_size: int = 1, opset: int = 17) -> None:
+def export_onnx(model: nn.Module, path: str, batch_size: int = 1, opset: int = 17,
+                inference_path: str = 'exact') -> None:
     """Write the ONNX graph of :class:`LaneOnnxWrapper` (fixed batch size) to ``path``."""
     if opset < MIN_OPSET:
         raise ValueError(f'pytorch2onnx: opset must be >= {MIN_OPSET} (GridSample), got {opset}')
-    wrapper = LaneOnnxWrapper(model).eval()
-    with torch.no_grad():
+    wrapper = LaneOnnxWrapper(model, inference_path).eval()
+    with torch.no_grad(), camera_cache_off(model):
         torch.onnx.export(wrapper, example_inputs(model, batch_size), path,
                           input_names=list(INPUT_NAMES), output_names=list(OUTPUT_NAMES),
                           opset_version=opset, dynamo=False)
@@ -153,10 +179,12 @@ def _median_seconds(function, repeats: int) -> float:
 
 
 def verify(model: nn.Module, cfg: Config, onnx_path: str, batch_size: int = 1,
-           repeats: int = 5, threads: int = 0) -> Dict[str, object]:
-    """Compare onnxruntime with PyTorch on seeded inputs; time both (see the module doc)."""
+           repeats: int = 5, threads: int = 0,
+           inference_path: str = 'exact') -> Dict[str, object]:
+    """Compare onnxruntime with PyTorch's ``inference_path`` on seeded inputs; time both (the
+    PyTorch path as ``predict`` runs it, camera cache included; see the module doc)."""
     inputs = example_inputs(model, batch_size, seed=1)
-    wrapper = LaneOnnxWrapper(model).eval()
+    wrapper = LaneOnnxWrapper(model, inference_path).eval()
     with torch.no_grad():
         reference = [t.numpy() for t in wrapper(*inputs)]
     post_processor = dict(cfg.model.post_processor, bev_grid=model.bev_grid)

@@ -1,7 +1,9 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """Export HSDF-Lane to ONNX and check the export with onnxruntime (docs/deployment.md).
 
-The ONNX graph is the network of ``HSDFLane.predict`` without its post-processing:
+The ONNX graph is the network of ``HSDFLane.predict`` without its post-processing, traced on
+its exact inference path (``--inference-path training_graph``: the training graph, equal up to
+float rounding; the camera geometry is computed in the graph, never cached):
 
 * inputs ``images`` (B, 3, H, W) float32, normalised as the data preprocessor does
   (``(bgr_to_rgb(image) - mean) / std`` at the config's ``input_size``), ``intrinsic``
@@ -18,7 +20,8 @@ with the config's ``LanePostProcessor``.
 
 Usage:
     python tools/deployment/pytorch2onnx.py CONFIG CHECKPOINT --out model.onnx [--opset 17]
-        [--batch-size 1] [--verify] [--repeats 5] [--threads 2] [--cfg-options ...]
+        [--batch-size 1] [--verify] [--repeats 5] [--threads 2]
+        [--inference-path exact|training_graph] [--cfg-options ...]
 
 ``--verify`` runs PyTorch and onnxruntime (CPU) on one seeded random image with a front
 camera, prints every output's largest difference relative to that output's largest magnitude
@@ -50,6 +53,10 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('--repeats', type=int, default=5, help='timed runs of --verify')
     parser.add_argument('--threads', type=int, default=0,
                         help='torch and onnxruntime threads (0: their defaults)')
+    parser.add_argument('--inference-path', choices=('exact', 'training_graph'),
+                        default='exact',
+                        help="the network traced: predict's exact inference path (default) or "
+                        'the training graph (equal up to float rounding)')
     add_config_args(parser, data_root=False)
     return parser.parse_args()
 
@@ -62,19 +69,22 @@ def main() -> None:
         torch.set_num_threads(args.threads)
     model, cfg = build_model(args.config, args.checkpoint, parse_cfg_options(args.cfg_options))
     start = time.perf_counter()
-    export_onnx(model, args.out, args.batch_size, args.opset)
-    print(f'wrote {args.out} (opset {args.opset}, batch {args.batch_size}, input '
-          f'{model.input_size[0]} x {model.input_size[1]}) in {time.perf_counter() - start:.1f} s')
+    export_onnx(model, args.out, args.batch_size, args.opset, args.inference_path)
+    print(f'wrote {args.out} ({args.inference_path} path, opset {args.opset}, batch '
+          f'{args.batch_size}, input {model.input_size[0]} x {model.input_size[1]}) in '
+          f'{time.perf_counter() - start:.1f} s')
     if not args.verify:
         return
-    result = verify(model, cfg, args.out, args.batch_size, args.repeats, args.threads)
+    result = verify(model, cfg, args.out, args.batch_size, args.repeats, args.threads,
+                    args.inference_path)
     for name, error in result['errors'].items():
         print(f'  {name:<10} max |onnx - torch| / max |torch| = {error:.2e}')
     print(f"parity {'passed' if result['passed'] else 'FAILED'} (<= {RELATIVE_TOLERANCE:g}); "
           f"lanes after post-processing {result['lanes']}, "
           f"{'identical' if result['same_lanes'] else 'DIFFERENT'} to PyTorch's")
     print(f"latency (median of {args.repeats}, {torch.get_num_threads()} torch threads): "
-          f"PyTorch {result['torch_seconds'] * 1e3:.1f} ms, onnxruntime "
+          f"PyTorch ({args.inference_path} path) {result['torch_seconds'] * 1e3:.1f} ms, "
+          f"onnxruntime "
           f"{result['onnx_seconds'] * 1e3:.1f} ms, NumPy post-processing "
           f"{result['post_seconds'] * 1e3:.1f} ms")
     if not result['passed']:
