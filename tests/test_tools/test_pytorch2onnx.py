@@ -1,6 +1,6 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """tools/deployment/pytorch2onnx.py: the CPU demo model (random weights) exported at opset 17
-(the exact inference path by default, the training graph on request) runs in onnxruntime with
+(the training graph by default, the exact inference path on request) runs in onnxruntime with
 every output within 1e-4 of its largest magnitude, and the NumPy post-processing of the ONNX outputs gives the lanes of
 ``HSDFLane.predict``."""
 import importlib.util
@@ -70,15 +70,14 @@ def test_cli_reports_parity_and_latency(exported):
     assert 'onnxruntime' in stdout and 'PyTorch' in stdout
 
 
-def test_graph_is_the_exact_path_at_opset_17(exported):
-    """The default export traces the exact path: its bilinear taps are gathers, no GridSample
-    (which the training graph's samplers export as, see the next test)."""
+def test_graph_has_grid_sample_at_opset_17(exported):
+    """The default export traces the training graph, whose samplers are GridSample nodes."""
     _, _, out, stdout = exported
-    assert 'exact path' in stdout
+    assert 'training_graph path' in stdout
     graph = onnx.load(str(out))
     assert max(op.version for op in graph.opset_import if op.domain in ('', 'ai.onnx')) == 17
     ops = {node.op_type for node in graph.graph.node}
-    assert 'GridSample' not in ops and 'Gather' in ops, sorted(ops)
+    assert 'GridSample' in ops, sorted(ops)
     assert [i.name for i in graph.graph.input] == ['images', 'intrinsic', 'ground2cam']
     assert [o.name for o in graph.graph.output] == ['seg', 'embedding', 'offset', 'height']
 
@@ -119,7 +118,7 @@ def test_bad_opset_is_refused():
 
 
 def test_both_inference_paths_export_with_parity(tmp_path):
-    """The exact path (the CLI's default) and the training graph both export; onnxruntime
+    """The training graph (the CLI's default) and the exact path both export; onnxruntime
     reproduces each (<= 1e-4 of each output's max) on a camera other than the export's."""
     tool = _load_tool()
     torch.manual_seed(0)

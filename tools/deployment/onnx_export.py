@@ -5,8 +5,8 @@
 that the command line answers ``--help`` without importing torch (docs/deployment.md):
 
 * :class:`LaneOnnxWrapper`: the network of ``HSDFLane.predict`` as a function of tensors
-  only, by default its exact inference path (``HSDFLane.forward_inference``; the training
-  graph ``HSDFLane._forward`` with ``inference_path='training_graph'``), the graph
+  only, the training graph ``HSDFLane._forward`` by default or the exact inference path
+  (``HSDFLane.forward_inference``, ``inference_path='exact'``), the graph
   that :func:`export_onnx` writes (inputs ``images`` (B, 3, H, W), ``intrinsic`` (B, 3, 3),
   ``ground2cam`` (B, 4, 4); outputs ``seg``, ``embedding``, ``offset``, ``height``, each
   (B, k, H_bev, W_bev));
@@ -34,7 +34,7 @@ INPUT_NAMES = ('images', 'intrinsic', 'ground2cam')
 OUTPUT_NAMES = ('seg', 'embedding', 'offset', 'height')
 MIN_OPSET = 16  # GridSample
 RELATIVE_TOLERANCE = 1e-4
-EXPORT_PATHS = ('exact', 'training_graph')
+EXPORT_PATHS = ('training_graph', 'exact')
 
 
 class _CameraSample:
@@ -51,11 +51,11 @@ class LaneOnnxWrapper(nn.Module):
 
     Args:
         model (nn.Module): an ``HSDFLane`` in eval mode.
-        inference_path (str): ``'exact'`` (``forward_inference``, what ``predict`` runs) or
-            ``'training_graph'`` (``_forward``); equal up to float rounding.
+        inference_path (str): ``'training_graph'`` (``_forward``, the default) or ``'exact'``
+            (``forward_inference``, what ``predict`` runs); equal up to float rounding.
     """
 
-    def __init__(self, model: nn.Module, inference_path: str = 'exact') -> None:
+    def __init__(self, model: nn.Module, inference_path: str = 'training_graph') -> None:
         super().__init__()
         if inference_path not in EXPORT_PATHS:
             raise ValueError(f'inference_path must be one of {EXPORT_PATHS}, got '
@@ -109,7 +109,7 @@ def example_inputs(model: nn.Module, batch_size: int = 1,
 
 
 def export_onnx(model: nn.Module, path: str, batch_size: int = 1, opset: int = 17,
-                inference_path: str = 'exact') -> None:
+                inference_path: str = 'training_graph') -> None:
     """Write the ONNX graph of :class:`LaneOnnxWrapper` (fixed batch size) to ``path``."""
     if opset < MIN_OPSET:
         raise ValueError(f'pytorch2onnx: opset must be >= {MIN_OPSET} (GridSample), got {opset}')
@@ -180,7 +180,7 @@ def _median_seconds(function, repeats: int) -> float:
 
 def verify(model: nn.Module, cfg: Config, onnx_path: str, batch_size: int = 1,
            repeats: int = 5, threads: int = 0,
-           inference_path: str = 'exact') -> Dict[str, object]:
+           inference_path: str = 'training_graph') -> Dict[str, object]:
     """Compare onnxruntime with PyTorch's ``inference_path`` on seeded inputs; time both (the
     PyTorch path as ``predict`` runs it, camera cache included; see the module doc)."""
     inputs = example_inputs(model, batch_size, seed=1)

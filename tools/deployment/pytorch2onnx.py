@@ -2,8 +2,9 @@
 """Export HSDF-Lane to ONNX and check the export with onnxruntime (docs/deployment.md).
 
 The ONNX graph is the network of ``HSDFLane.predict`` without its post-processing, traced on
-its exact inference path (``--inference-path training_graph``: the training graph, equal up to
-float rounding; the camera geometry is computed in the graph, never cached):
+the training graph (``--inference-path exact``: on the exact inference path, equal up to float
+rounding, whose gathers onnxruntime runs slower than the training graph's GridSample nodes;
+docs/deployment.md has both measured). The camera geometry is computed in the graph:
 
 * inputs ``images`` (B, 3, H, W) float32, normalised as the data preprocessor does
   (``(bgr_to_rgb(image) - mean) / std`` at the config's ``input_size``), ``intrinsic``
@@ -21,7 +22,7 @@ with the config's ``LanePostProcessor``.
 Usage:
     python tools/deployment/pytorch2onnx.py CONFIG CHECKPOINT --out model.onnx [--opset 17]
         [--batch-size 1] [--verify] [--repeats 5] [--threads 2]
-        [--inference-path exact|training_graph] [--cfg-options ...]
+        [--inference-path training_graph|exact] [--cfg-options ...]
 
 ``--verify`` runs PyTorch and onnxruntime (CPU) on one seeded random image with a front
 camera, prints every output's largest difference relative to that output's largest magnitude
@@ -53,10 +54,11 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('--repeats', type=int, default=5, help='timed runs of --verify')
     parser.add_argument('--threads', type=int, default=0,
                         help='torch and onnxruntime threads (0: their defaults)')
-    parser.add_argument('--inference-path', choices=('exact', 'training_graph'),
-                        default='exact',
-                        help="the network traced: predict's exact inference path (default) or "
-                        'the training graph (equal up to float rounding)')
+    parser.add_argument('--inference-path', choices=('training_graph', 'exact'),
+                        default='training_graph',
+                        help='the network traced: the training graph (default: onnxruntime runs '
+                        "its GridSample nodes faster) or predict's exact inference path (gathers); "
+                        'equal up to float rounding')
     add_config_args(parser, data_root=False)
     return parser.parse_args()
 
