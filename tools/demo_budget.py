@@ -69,7 +69,8 @@ def scaled_warmup(total_iters: int, config_warmup: int) -> int:
                          f'and {config_warmup}')
     if config_warmup == 0:
         return 0
-    return min(config_warmup, max(1, int(round(total_iters * MAX_WARMUP_FRACTION))))
+    # floor, not round: 'at most a tenth' (16 iterations -> 1, not 2)
+    return min(config_warmup, max(1, int(total_iters * MAX_WARMUP_FRACTION)))
 
 
 @dataclass(frozen=True)

@@ -44,7 +44,8 @@ def test_scaled_warmup():
     assert scaled_warmup(1000, 100) == 100  # the demo config: exactly a tenth
     assert scaled_warmup(3000, 100) == 100  # longer: the config's length
     assert scaled_warmup(600, 100) == 60  # shorter: a tenth
-    assert scaled_warmup(28, 100) == 3
+    assert scaled_warmup(28, 100) == 2  # at most a tenth: 2.8 -> 2
+    assert scaled_warmup(16, 100) == 1
     assert scaled_warmup(4, 100) == 1  # never 0 when the config warms up
     assert scaled_warmup(500, 0) == 0
     with pytest.raises(ValueError):
@@ -81,7 +82,7 @@ def test_plan_schedule_prefers_more_iterations_over_full_epochs():
     plan = plan_schedule(1048.0, _costs(), 800, 4, 1, 100)
     assert (plan.max_epochs, plan.iters_per_epoch) == (5, 199)
     assert plan.frames_per_epoch == 796 and plan.total_iters == 995
-    assert plan.warmup_iters == 100  # round(99.5) = 100 = the config's
+    assert plan.warmup_iters == 99  # at most a tenth of 995
     assert plan.predicted_seconds <= 1048.0
     # the same with the margin taken out first
     margin = plan_schedule(1048.0 + 30.0, _costs(), 800, 4, 1, 100, margin_seconds=30.0)
@@ -94,7 +95,7 @@ def test_plan_schedule_short_budget():
     # E=3 -> floor(263 / 3) = 87 -> 261
     plan = plan_schedule(300.0, _costs(), 800, 4, 1, 100)
     assert (plan.max_epochs, plan.iters_per_epoch, plan.total_iters) == (2, 134, 268)
-    assert plan.frames_per_epoch == 536 and plan.warmup_iters == 27
+    assert plan.frames_per_epoch == 536 and plan.warmup_iters == 26
     assert plan.predicted_seconds == pytest.approx(10 + 9 + 268 + 2 * 6.0)
 
 
