@@ -33,6 +33,7 @@ def load_module(relative: str, name: str):
     return module
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('arch', ['base', 'fpn'])
 def test_exact_path_reproduces_the_official_outputs(arch, tmp_path):
     fixtures = load_module('tests/test_tools/official_model_fixture.py', 'official_fixture')
