@@ -37,19 +37,18 @@ class HeightGradientLoss(nn.Module):
         """Compute the loss.
 
         Args:
-            height (Tensor): (B, 1, H, W) rendered height map.
-            gt_height (Tensor): (B, 1, H, W) ground-truth height.
-            gt_mask (Tensor): (B, 1, H, W) valid GT cells (0/1 or bool).
+            height (Tensor): (B, 1, H, W) predicted height map.
+            gt_height (Tensor): (B, 1, H, W) its ground truth.
+            gt_mask (Tensor): (B, 1, H, W) valid GT cells (0/1 or bool); a pair counts when
+                both of its cells are valid.
 
         Returns:
-            Tensor: scalar loss.
+            Tensor: scalar loss, the mean over the valid pairs of both axes.
         """
         height, gt_height, mask = height.float(), gt_height.float(), gt_mask.float()
         total = height.new_zeros(())
         pairs = height.new_zeros(())
-        for dim in (2, 3):
-            if height.shape[dim] < 2:
-                continue
+        for dim in (2, 3):  # an axis of one cell gives empty slices: no pairs
             upper = tuple(slice(1, None) if axis == dim else slice(None) for axis in range(4))
             lower = tuple(slice(None, -1) if axis == dim else slice(None) for axis in range(4))
             pair_mask = mask[upper] * mask[lower]
