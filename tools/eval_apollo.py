@@ -17,16 +17,18 @@ best F (``prob_threshold``): ``F1``, ``recall``, ``precision``, ``x/z_error_clos
 Only the torch-free core (:mod:`projects.HSDF_Lane.hsdf_lane_core`) is imported.
 """
 import argparse
-import os
 import os.path as osp
 import sys
-
-for _variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
-    os.environ.setdefault(_variable, '1')
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if REPO_ROOT not in sys.path:  # `python tools/x.py` puts tools/, not the root, on sys.path
     sys.path.insert(0, REPO_ROOT)
+
+# One BLAS thread and glibc heap settings, before NumPy is imported (see the function).
+from projects.HSDF_Lane.hsdf_lane_core.cli_process import (  # noqa: E402
+    configure_evaluation_process)
+
+configure_evaluation_process()
 
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.apollo_files import (  # noqa: E402
     evaluate_apollo_files)

@@ -24,14 +24,15 @@ import os
 import os.path as osp
 import sys
 
-# One BLAS thread per process: the evaluation's matrices are tiny and every worker is a
-# process of its own (set before NumPy is imported).
-for _variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
-    os.environ.setdefault(_variable, '1')
-
 REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if REPO_ROOT not in sys.path:  # `python tools/x.py` puts tools/, not the root, on sys.path
     sys.path.insert(0, REPO_ROOT)
+
+# One BLAS thread and glibc heap settings, before NumPy is imported (see the function).
+from projects.HSDF_Lane.hsdf_lane_core.cli_process import (  # noqa: E402
+    configure_evaluation_process)
+
+configure_evaluation_process()
 
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.cli_output import (  # noqa: E402
     format_table, write_metrics_json)

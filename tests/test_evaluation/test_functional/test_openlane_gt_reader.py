@@ -1,18 +1,28 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """The GT reader returns bit for bit what ``json.loads`` + the kit's selection give, and
 rejects a file exactly when the datasets' rules (``hsdf_lane_core.openlane_annotation``) do,
-with their message."""
+with their message; every test runs with both number decoders (compiled and pure Python)."""
 import json
 
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane_core.evaluation import fast_path
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import fast_path, openlane_gt_numbers
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_gt_reader import read_openlane_gt
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import OpenLaneInputError
 from projects.HSDF_Lane.hsdf_lane_core.input_errors import LaneDataError
 from projects.HSDF_Lane.hsdf_lane_core.openlane_annotation import (decode_openlane_json,
                                                                    validate_openlane_annotation)
+
+
+@pytest.fixture(params=['compiled', 'python'], autouse=True)
+def decoder(request):
+    """Runs the test with each number decoder (:mod:`.openlane_gt_numbers`)."""
+    if request.param == 'compiled' and openlane_gt_numbers._json_number_rows is None:
+        pytest.skip('the compiled number decoder is not built (no C compiler at install)')
+    previous = openlane_gt_numbers.use_decoder(request.param)
+    yield request.param
+    openlane_gt_numbers.use_decoder(previous)
 
 
 def make_gt(visibility_patterns, rng, decimals=None):
@@ -86,15 +96,17 @@ def test_non_binary_visibility_is_decoded_and_counted(monkeypatch):
     assert fast_path.take_counts()[0] == {'gt_visibility_not_binary': 1}
 
 
-def test_a_short_prefix_guess_is_decoded_again_and_counted(monkeypatch):
-    # Wide tokens first, narrow ones after: the guess from the mean width falls short.
+def test_a_short_prefix_guess_is_decoded_again_and_counted(monkeypatch, decoder):
+    # Wide tokens first, narrow ones after: the Python decoder's guess from the mean width
+    # falls short (the compiled decoder reads tokens up to the count, no guess).
     monkeypatch.delenv(fast_path.STRICT_ENV, raising=False)
     gt = make_gt([[1] * 60 + [0] * 60], np.random.default_rng(1))
     gt['lane_lines'][0]['xyz'][0] = [-123.4567890123] * 60 + [1.0] * 60
     content = json.dumps(gt).encode()
     fast_path.take_counts()
     record = read_openlane_gt(content, 'b.json')
-    assert fast_path.take_counts()[0] == {'gt_prefix_guess_short': 1}
+    assert fast_path.take_counts()[0] == ({'gt_prefix_guess_short': 1}
+                                          if decoder == 'python' else {})
     assert_same(record, reference(content))
     np.testing.assert_array_equal(record.xyz[0], np.full(60, -123.4567890123))
 

@@ -15,11 +15,11 @@ time making Python floats of them. So the file is read in two steps:
    located by ``msgspec`` itself, which validates the JSON syntax of the whole file
    (``xyz`` / ``visibility`` kept as raw bytes, ``uv`` skipped), and a fallback is counted
    (:mod:`.fast_path`).
-2. **Decode** the numbers, the same code for both locators: ``visibility`` rows written as
-   ``0.0`` / ``1.0`` (the OpenLane files) are read straight from the bytes (other rows are
-   decoded by ``msgspec``, a counted fallback); of every ``xyz`` row only the numbers up to
-   the lane's last visible point are decoded, by ``orjson`` (both libraries round like
-   ``json``: checked bit for bit on 3e5 tokens, halfway cases included).
+2. **Decode** the numbers, the same code for both locators (:mod:`.openlane_gt_numbers`):
+   every ``visibility`` row, and of every ``xyz`` row only the numbers up to the lane's last
+   visible point, by the compiled decoder (straight from the bytes to float64) or, where it
+   is not built, by the pure-Python one (``orjson``); both give the doubles ``json`` gives,
+   bit for bit (tested on random bit patterns, exponents and halfway cases).
 
 The reader applies the field rules of :mod:`..openlane_annotation` (the datasets' rules) on
 what it decodes: ``intrinsic``, ``extrinsic``, the categories, the visibility values and row
@@ -32,24 +32,21 @@ are counted only for files that are read. Not checked by the byte locator: the `
 and the ``xyz`` tokens after the last visible point of a row, which are never decoded (the
 ``msgspec`` locator checks their JSON syntax and number).
 """
-import struct
-from typing import List, NamedTuple, Optional, Tuple
+from typing import List, NamedTuple, Tuple
 
 import msgspec
 import numpy as np
-import orjson
 
 from ..camera_frames import rigid_problem
 from ..openlane_annotation import (VALID_CATEGORY_IDS, OpenLaneAnnotation, decode_openlane_json,
                                    intrinsic_problem, validate_openlane_annotation)
 from .fast_path import record_fallback
+from .openlane_gt_numbers import RowsRejected as _Rejected
+from .openlane_gt_numbers import decode_lanes
 from .openlane_gt_scan import ScanDeclined, Span, locate_arrays, placeholder_index
 
 _Row3 = Tuple[float, float, float]
 _Row4 = Tuple[float, float, float, float]
-_ROW_DECODER = msgspec.json.Decoder(List[float])
-_DIGIT_ONE = ord('1')
-_TEMPLATES = [np.zeros(0, dtype=np.uint8)] * 2
 _WHITESPACE = b' \t\n\r'
 
 
@@ -117,24 +114,6 @@ class _Located(NamedTuple):
     checked_rows: bool  # the row lengths were checked while locating
 
 
-class _Visibility(NamedTuple):
-    """Per lane: number of points, index of its first visible point and one past its last
-    (0, 0 if none) and number of visible points; ``mask`` (sum(stop - first),) bool over the
-    points first..stop of every lane (None when they are all visible, OpenLane's usual case)
-    and ``values`` (N,) float64, the visibility of the visible points."""
-
-    sizes: List[int]
-    firsts: List[int]
-    stops: List[int]
-    counts: List[int]
-    mask: Optional[np.ndarray]
-    values: np.ndarray
-
-
-class _Rejected(Exception):
-    """The fast path does not accept the file: the validating path decides and explains."""
-
-
 def _locate_by_scan(data: bytes) -> _Located:
     skeleton_bytes, arrays = locate_arrays(data)
     if skeleton_bytes.count(b'\\u0000') != len(arrays):  # the placeholders must be ours
@@ -194,123 +173,11 @@ def _locate_by_msgspec(data: bytes) -> _Located:
                     visibility_rows, True)
 
 
-def _general_visibility(located: _Located, fallbacks: List[str]) -> _Visibility:
-    """Visibility rows that are not all ``0.0`` / ``1.0``, decoded as numbers in [0, 1]."""
-    sizes, firsts, stops, masks, values = [], [], [], [], []
-    for buffer, (start, close) in zip(located.buffers, located.visibility_rows):
-        try:
-            row = np.array(_ROW_DECODER.decode(buffer[start - 1:close + 1]), dtype=np.float64)
-        except msgspec.DecodeError:
-            raise _Rejected from None
-        if not np.all((row >= 0) & (row <= 1)):  # also NaN / inf
-            raise _Rejected
-        visible = np.flatnonzero(row > 0)
-        first, stop = (int(visible[0]), int(visible[-1]) + 1) if visible.shape[0] else (0, 0)
-        sizes.append(row.shape[0])
-        firsts.append(first)
-        stops.append(stop)
-        masks.append(row[first:stop] > 0)
-        values.append(row[visible])
-    fallbacks.append('gt_visibility_not_binary')
-    return _Visibility(sizes, firsts, stops, [int(mask.sum()) for mask in masks],
-                       np.concatenate(masks), np.concatenate(values))
-
-
-def _cell_template(length: int) -> Tuple[np.ndarray, np.ndarray]:
-    """``(mask, template)`` of ``length`` bytes with ``cells | mask == template`` exactly for
-    cells ``0.0,`` / ``1.0,`` (cached, grown on demand)."""
-    if _TEMPLATES[0].shape[0] < length:
-        cells = max(length // 4, 4096) * 2
-        _TEMPLATES[:] = [np.tile(np.frombuffer(b'\x01\x00\x00\x00', dtype=np.uint8), cells),
-                         np.tile(np.frombuffer(b'1.0,', dtype=np.uint8), cells)]
-    return _TEMPLATES[0][:length], _TEMPLATES[1][:length]
-
-
-def _read_visibility(located: _Located, fallbacks: List[str]) -> _Visibility:
-    """All visibility rows. Rows of ``0.0`` / ``1.0`` (any whitespace) are read from the
-    bytes: without whitespace, joined by commas, every 4-byte cell is ``d.0,`` with d in
-    {0, 1} (``'0' | 1 == '1'``), checked for all lanes at once; the visible range of a row
-    is then found with byte searches for ``1``."""
-    contents = [buffer[start:close].translate(None, _WHITESPACE)
-                for buffer, (start, close) in zip(located.buffers, located.visibility_rows)]
-    cells = np.frombuffer(b','.join([row for row in contents if row]) + b',', dtype=np.uint8)
-    if cells.shape[0] % 4 or any((len(row) + 1) % 4 for row in contents if row):
-        return _general_visibility(located, fallbacks)
-    mask, template = _cell_template(cells.shape[0])
-    if not np.array_equal(cells | mask, template):  # every cell '0.0,' or '1.0,'
-        return _general_visibility(located, fallbacks)
-    cells = cells.reshape(-1, 4)
-    counts = [row.count(b'1') for row in contents]
-    firsts = [row.find(b'1') // 4 if count else 0 for row, count in zip(contents, counts)]
-    stops = [row.rfind(b'1') // 4 + 1 if count else 0 for row, count in zip(contents, counts)]
-    sizes = [(len(row) + 1) // 4 if row else 0 for row in contents]
-    mask = None
-    if any(stop - first != count for first, stop, count in zip(firsts, stops, counts)):
-        offsets = np.cumsum([0] + sizes[:-1]).tolist()
-        mask = np.concatenate([cells[offset + first:offset + stop, 0] == _DIGIT_ONE
-                               for offset, first, stop in zip(offsets, firsts, stops)])
-    return _Visibility(sizes, firsts, stops, counts, mask, np.ones(sum(counts)))
-
-
-def _prefix_end(buffer: bytes, span: Span, count: int, size: int) -> int:
-    """End of a byte prefix of a row that likely holds its first ``count`` of ``size``
-    numbers (a guess from the mean token width, cut at a comma so no token is split)."""
-    start, close = span
-    if count == 0 or count >= size:
-        return start if count == 0 else close
-    guess = start + (close - start) * count // size * 17 // 16 + 32
-    comma = buffer.find(b',', guess, close) if guess < close else -1
-    return comma if comma >= 0 else close
-
-
-def _decode_rows(located: _Located, visibility: _Visibility, whole: bool) -> Optional[List[list]]:
-    """Per row (lane-major) at least its first ``stop`` numbers (``orjson``); None when a
-    prefix guess fell short. A row decoded to its end must hold ``size`` numbers."""
-    spans, ends = [], []
-    for buffer, rows, stop, size in zip(located.buffers, located.xyz_rows, visibility.stops,
-                                        visibility.sizes):
-        for row in rows:
-            end = row[1] if whole else _prefix_end(buffer, row, stop, size)
-            spans.append(buffer[row[0]:end])
-            ends.append((end == row[1], stop, size))
-    joined = b'],['.join(spans)
-    if b'"' in joined or b'u' in joined or b'l' in joined or \
-            joined.count(b'[') != len(spans) - 1:  # a string, literal or nested array
-        raise _Rejected
-    try:
-        decoded = orjson.loads(b'[[' + joined + b']]')
-    except orjson.JSONDecodeError:
-        raise _Rejected from None
-    for row, (complete, stop, size) in zip(decoded, ends):
-        if complete and len(row) != size:
-            raise _Rejected
-        if len(row) < stop:
-            return None
-    return decoded
-
-
-def _visible_xyz(located: _Located, visibility: _Visibility, fallbacks: List[str]) -> np.ndarray:
-    """(3, N) points with visibility > 0 of all lanes, lane after lane (x rows of all lanes
-    first, then y, then z, so that one conversion gives the array)."""
-    rows = _decode_rows(located, visibility, False)
-    if rows is None:
-        fallbacks.append('gt_prefix_guess_short')
-        rows = _decode_rows(located, visibility, True)
-    flat: List[float] = []
-    ranges = list(zip(visibility.firsts, visibility.stops))
-    for axis in range(3):
-        for lane, (first, stop) in enumerate(ranges):
-            flat += rows[3 * lane + axis][first:stop]
-    # struct packs numbers into doubles faster than np.array / array.array (only numbers
-    # are left: _decode_rows rejected strings, literals and arrays).
-    points = np.frombuffer(struct.pack(f'{len(flat)}d', *flat)).reshape(3, -1)
-    return points if visibility.mask is None else points[:, visibility.mask]
-
-
 def _decode(located: _Located, fallbacks: List[str]) -> OpenLaneGTRecord:
     """Step 2: the field rules on the skeleton, then the numbers of the located lanes. The
-    typed decoders gave finite numbers of the right shapes (JSON has no NaN / inf, ``msgspec``
-    and ``orjson`` refuse out-of-range numbers), so the rest of the rules is checked here."""
+    typed decoders gave finite numbers of the right shapes (JSON has no NaN / inf; ``msgspec``
+    and the number decoders refuse out-of-range numbers), so the rest of the rules is
+    checked here."""
     if (intrinsic_problem(located.intrinsic) is not None
             or rigid_problem(located.extrinsic, 'extrinsic') is not None
             or not VALID_CATEGORY_IDS.issuperset(located.categories)):
@@ -320,14 +187,14 @@ def _decode(located: _Located, fallbacks: List[str]) -> OpenLaneGTRecord:
     if not located.categories:
         return OpenLaneGTRecord(located.file_path, extrinsic, np.zeros((3, 0)),
                                 np.zeros(0, dtype=np.int64), np.zeros(0), categories)
-    visibility = _read_visibility(located, fallbacks)
+    visibility, points = decode_lanes(located.buffers, located.visibility_rows,
+                                      located.xyz_rows, fallbacks)
     if located.checked_rows:
         for buffer, rows, size in zip(located.buffers, located.xyz_rows, visibility.sizes):
             for start, close in rows:
                 if (buffer.count(b',', start, close) + 1 if close > start else 0) != size:
                     raise _Rejected
-    return OpenLaneGTRecord(located.file_path, extrinsic,
-                            _visible_xyz(located, visibility, fallbacks),
+    return OpenLaneGTRecord(located.file_path, extrinsic, points,
                             np.array(visibility.counts, dtype=np.int64), visibility.values,
                             categories)
 

@@ -17,6 +17,8 @@ and counts a fallback.
 import re
 from typing import List, Tuple
 
+from .openlane_gt_numbers import _json_number_rows, decoder_name
+
 _ARRAY_DEPTH = {b'xyz': 2, b'visibility': 1, b'uv': 2}
 _ARRAY_KEY = re.compile(rb'"(xyz|visibility|uv)"[ \t\n\r]*:[ \t\n\r]*\[')
 _FIRST_ROW = re.compile(rb'[ \t\n\r]*[\[\]]')
@@ -39,7 +41,7 @@ def _array_rows(data: bytes, start: int, depth: int) -> Tuple[List[Span], int]:
         if close < 0:
             raise ScanDeclined('unterminated array')
         return [(start + 1, close)], close + 1
-    if data[start + 1] == _OPEN_BRACKET:  # json.dumps layouts, checked without regexes
+    if data[start + 1:start + 2] == b'[':  # json.dumps layouts, checked without regexes
         pos = start + 1
     else:
         token = _FIRST_ROW.match(data, start + 1)
@@ -66,6 +68,17 @@ def _array_rows(data: bytes, start: int, depth: int) -> Tuple[List[Span], int]:
 
 
 def locate_arrays(data: bytes) -> Tuple[bytes, List[List[Span]]]:
+    """:func:`locate_arrays_in_python`, by the compiled module where it is used
+    (:func:`.openlane_gt_numbers.decoder_name`): the same rules, the same results."""
+    if decoder_name() == 'compiled':
+        located = _json_number_rows.locate_arrays(data)
+        if located is None:
+            raise ScanDeclined('declined by the compiled locator (see locate_arrays_in_python)')
+        return located
+    return locate_arrays_in_python(data)
+
+
+def locate_arrays_in_python(data: bytes) -> Tuple[bytes, List[List[Span]]]:
     """The file with every lane array replaced by a placeholder string, and the arrays' rows.
 
     A key's opening quote cannot be escaped, and a quote inside a string must be, so a match
