@@ -6,8 +6,9 @@
  * files without making a Python float per number (docs/evaluation.md, "The compiled number
  * decoder"). Every token must follow the JSON number grammar
  *     -? (0 | [1-9][0-9]*) (. [0-9]+)? ([eE] [+-]? [0-9]+)?
- * with JSON whitespace around it and commas between tokens. A token gives the double that
- * Python's float() (and so json.loads) gives for it: a token whose significant digits fit in
+ * with JSON whitespace around it and commas between tokens. A token gives the float64 that
+ * json.loads + NumPy give for it (float() of the token; an integer token such as "-0" is
+ * read as a Python int, so it gives 0.0, not -0.0): a token whose significant digits fit in
  * 2^53 and whose decimal exponent is within +-22 is one exact IEEE multiplication or division
  * of two exactly representable doubles, so it is correctly rounded (Clinger's fast path);
  * every other token goes to PyOS_string_to_double, the correctly rounded conversion that
@@ -149,7 +150,7 @@ static inline const unsigned char *read_digits(const unsigned char *p, const uns
 static const unsigned char *parse_number(const unsigned char *p, const unsigned char *end,
                                          const unsigned char *readable_end, double *value) {
     const unsigned char *token = p;
-    int negative = 0, digits = 0, exponent = 0, exact = 1;
+    int negative = 0, digits = 0, exponent = 0, exact = 1, integer;
     uint64_t mantissa = 0; /* the digits read (leading zeros add nothing) */
     if (p < end && *p == '-') {
         negative = 1;
@@ -163,6 +164,7 @@ static const unsigned char *parse_number(const unsigned char *p, const unsigned 
     } else {
         return NULL;
     }
+    integer = !(p < end && (*p == '.' || *p == 'e' || *p == 'E'));
     if (p < end && *p == '.') {
         const unsigned char *fraction = ++p;
         p = read_digits(p, end, readable_end, &mantissa, &digits, &exact);
@@ -191,41 +193,46 @@ static const unsigned char *parse_number(const unsigned char *p, const unsigned 
         double magnitude = (double)(int64_t)mantissa; /* <= 2^53: one exact conversion */
         magnitude = exponent < 0 ? magnitude / POWERS_OF_TEN[-exponent]
                                  : magnitude * POWERS_OF_TEN[exponent];
-        *value = negative ? -magnitude : magnitude;
+        /* json.loads reads an integer token as an int, which has no negative zero: "-0"
+         * is 0.0 (as in NumPy's float64 of it), while "-0.0" and "-0e0" are -0.0. */
+        *value = negative && !(integer && mantissa == 0) ? -magnitude : magnitude;
         return p;
     }
-    return convert_slowly(token, p, value) == 0 ? p : NULL;
+    if (convert_slowly(token, p, value) != 0) return NULL;
+    if (integer && *value == 0.0) *value = 0.0;
+    return p;
+}
+
+/* The commas in [p, end) (a loop the compiler vectorizes). */
+static Py_ssize_t count_commas(const unsigned char *p, const unsigned char *end) {
+    Py_ssize_t commas = 0;
+    for (; p < end; p++) commas += *p == ',';
+    return commas;
 }
 
 /* Read the first `limit` numbers of the row body [p, end), storing numbers first_stored ..
- * first_stored + store_count - 1 into values. Returns how many were read (fewer when the row
- * has fewer) and sets *complete when the row ends after them, or -1 on a grammar error. */
+ * first_stored + store_count - 1 into values. Returns how many numbers the row holds, or -1
+ * on a grammar error in the numbers read. When the row goes on after `limit` numbers, the
+ * rest is not decoded: its numbers are counted as 1 + its commas (tokens not checked). */
 static Py_ssize_t walk_row(const unsigned char *p, const unsigned char *end,
-                           const unsigned char *readable_end, Py_ssize_t limit, int *complete,
-                           double *values, Py_ssize_t first_stored, Py_ssize_t store_count) {
+                           const unsigned char *readable_end, Py_ssize_t limit, double *values,
+                           Py_ssize_t first_stored, Py_ssize_t store_count) {
     Py_ssize_t count = 0;
-    *complete = 0;
     p = skip_space(p, end);
-    if (p == end) {
-        *complete = 1;
-        return 0;
-    }
-    while (count < limit) {
+    if (p == end) return 0;
+    for (;;) {
         double value;
+        if (count == limit) return count + 1 + count_commas(p, end); /* the rest */
         p = parse_number(p, end, readable_end, &value);
         if (p == NULL) return -1;
         if (count >= first_stored && count < first_stored + store_count)
             values[count - first_stored] = value;
         count++;
         p = skip_space(p, end);
-        if (p == end) {
-            *complete = 1;
-            return count;
-        }
+        if (p == end) return count;
         if (*p != ',') return -1;
         p = skip_space(p + 1, end);
     }
-    return count;
 }
 
 static int check_span(int64_t start, int64_t stop, Py_ssize_t length) {
@@ -236,8 +243,9 @@ PyDoc_STRVAR(decode_rows_doc,
 "decode_rows(data, spans, out) -> bool\n\n"
 "spans: int64 buffer of rows (start, stop, skip, take, size) into data. For every row, read\n"
 "the first skip + take numbers of data[start:stop] and store numbers skip .. skip + take - 1\n"
-"into out, row after row. If skip + take == size the row must end there, else a comma must\n"
-"follow. False (nothing raised) when a row breaks this or out is too small.");
+"into out, row after row. The row must hold size numbers (those after skip + take are\n"
+"counted by their commas, not decoded). False (nothing raised) when a row breaks this or\n"
+"out is too small.");
 
 static PyObject *decode_rows(PyObject *self, PyObject *args) {
     Py_buffer data, spans, out;
@@ -255,18 +263,16 @@ static PyObject *decode_rows(PyObject *self, PyObject *args) {
         for (r = 0; r < row_count && ok; r++) {
             const int64_t *row = rows + 5 * r;
             int64_t skip = row[2], take = row[3], size = row[4];
-            int complete;
-            Py_ssize_t read;
+            Py_ssize_t numbers;
             if (!check_span(row[0], row[1], data.len) || skip < 0 || take < 0 ||
                 skip + take > size || take > capacity - written) {
                 ok = 0;
                 break;
             }
-            read = walk_row(base + row[0], base + row[1], base + data.len,
-                            (Py_ssize_t)(skip + take), &complete, values + written,
-                            (Py_ssize_t)skip, (Py_ssize_t)take);
-            /* all wanted numbers read; the row ends exactly when they are all its numbers */
-            ok = read == skip + take && (complete != 0) == (skip + take == size);
+            numbers = walk_row(base + row[0], base + row[1], base + data.len,
+                               (Py_ssize_t)(skip + take), values + written, (Py_ssize_t)skip,
+                               (Py_ssize_t)take);
+            ok = numbers == size;
             written += (Py_ssize_t)take;
         }
     }
@@ -322,9 +328,9 @@ PyDoc_STRVAR(decode_visible_lanes_doc,
 "(size, first, stop, count, binary) per lane (see row_visibility). When every lane is binary\n"
 "and its values > 0 are contiguous (first .. stop), points is a bytearray of the (3, N)\n"
 "float64 visible points (x of all lanes, then y, then z), read from each row up to its\n"
-"lane's stop; a row must hold size numbers where it is read to its end, else go on after\n"
-"stop. Otherwise points is None (the caller decodes the general case). None (nothing\n"
-"raised) when a row breaks these rules.");
+"lane's stop; every row must hold size numbers (those after stop counted by their commas,\n"
+"not decoded). Otherwise points is None (the caller decodes the general case). None\n"
+"(nothing raised) when a row breaks these rules.");
 
 static PyObject *decode_visible_lanes(PyObject *self, PyObject *args) {
     Py_buffer data, spans;
@@ -372,11 +378,9 @@ static PyObject *decode_visible_lanes(PyObject *self, PyObject *args) {
                 const int64_t *row = rows + 8 * lane;
                 const int64_t *lane_stats = stats + 5 * lane;
                 Py_ssize_t size = (Py_ssize_t)lane_stats[0], first = (Py_ssize_t)lane_stats[1];
-                Py_ssize_t stop = (Py_ssize_t)lane_stats[2], read;
-                int complete;
-                read = walk_row(base + row[2 + 2 * axis], base + row[3 + 2 * axis], readable_end,
-                                stop, &complete, values, first, stop - first);
-                if (read != stop || (complete != 0) != (stop == size)) {
+                Py_ssize_t stop = (Py_ssize_t)lane_stats[2];
+                if (walk_row(base + row[2 + 2 * axis], base + row[3 + 2 * axis], readable_end,
+                             stop, values, first, stop - first) != size) {
                     rejected = 1;
                     goto done;
                 }

@@ -16,8 +16,10 @@ Two decoders give the same arrays bit for bit (``tests/.../test_openlane_gt_numb
 The compiled one is used when it is importable, unless the environment variable
 ``HSDF_LANE_GT_DECODER=python`` (read at import) asks for the other (to compare them, or to
 rule the compiled code out). ``docs/evaluation.md``, "The compiled number decoder", has the measurements.
-Both count ``gt_visibility_not_binary`` for visibility rows that are not all ``0.0`` /
-``1.0``, so the fast-path report does not depend on the build.
+Both check that every ``xyz`` row has as many numbers as the visibility row (the numbers
+after the last visible point are counted by their commas, not decoded) and count the
+``gt_visibility_not_binary`` fallback for visibility rows that are not all 0 / 1 (the Python
+decoder also for 0 / 1 written otherwise than ``0.0`` / ``1.0``, e.g. ``1``).
 """
 import os
 import struct
@@ -39,6 +41,8 @@ _ROW_DECODER = msgspec.json.Decoder(List[float])
 _DIGIT_ONE = ord('1')
 _TEMPLATES = [np.zeros(0, dtype=np.uint8)] * 2
 _WHITESPACE = b' \t\n\r'
+_SPACE_AT_A_POINT = [pair for space in (b' ', b'\t', b'\n', b'\r')
+                     for pair in (b'.' + space, space + b'.')]
 
 
 class RowsRejected(Exception):
@@ -167,12 +171,15 @@ def _cell_template(length: int) -> Tuple[np.ndarray, np.ndarray]:
 
 def _python_visibility(buffers: Sequence[bytes], rows: Sequence[Span],
                        fallbacks: List[str]) -> Visibility:
-    """Rows of ``0.0`` / ``1.0`` (any whitespace) are read from the bytes: without whitespace,
-    joined by commas, every 4-byte cell is ``d.0,`` with d in {0, 1} (``'0' | 1 == '1'``),
-    checked for all lanes at once; the visible range of a row is then found with byte
-    searches for ``1``."""
-    contents = [buffer[start:close].translate(None, _WHITESPACE)
-                for buffer, (start, close) in zip(buffers, rows)]
+    """Rows of ``0.0`` / ``1.0`` (any whitespace between the tokens) are read from the bytes:
+    without whitespace, joined by commas, every 4-byte cell is ``d.0,`` with d in {0, 1}
+    (``'0' | 1 == '1'``), checked for all lanes at once; the visible range of a row is then
+    found with byte searches for ``1``. Whitespace next to a point (inside a token) sends the
+    rows to the general decoder, which refuses it."""
+    raw_rows = [buffer[start:close] for buffer, (start, close) in zip(buffers, rows)]
+    if any(space in row for row in raw_rows for space in _SPACE_AT_A_POINT):
+        return _general_visibility(buffers, rows, fallbacks)  # e.g. "0.\n0": not JSON
+    contents = [row.translate(None, _WHITESPACE) for row in raw_rows]
     cells = np.frombuffer(b','.join([row for row in contents if row]) + b',', dtype=np.uint8)
     if cells.shape[0] % 4 or any((len(row) + 1) % 4 for row in contents if row):
         return _general_visibility(buffers, rows, fallbacks)
@@ -229,8 +236,20 @@ def _decode_prefixes(buffers: Sequence[bytes], xyz_rows: Sequence[Sequence[Span]
     return decoded
 
 
+def _row_length(buffer: bytes, start: int, close: int) -> int:
+    """Numbers in a row body, counted as its commas + 1 (0 for an empty body): the numbers
+    after the decoded prefix are counted, not decoded (as the compiled decoder does)."""
+    commas = buffer.count(b',', start, close)
+    if commas == 0 and not buffer[start:close].strip(_WHITESPACE):
+        return 0
+    return commas + 1
+
+
 def _python_xyz(buffers: Sequence[bytes], xyz_rows: Sequence[Sequence[Span]],
                 visibility: Visibility, fallbacks: List[str]) -> np.ndarray:
+    for buffer, rows, size in zip(buffers, xyz_rows, visibility.sizes):
+        if any(_row_length(buffer, start, close) != size for start, close in rows):
+            raise RowsRejected
     rows = _decode_prefixes(buffers, xyz_rows, visibility, False)
     if rows is None:
         fallbacks.append('gt_prefix_guess_short')
@@ -262,9 +281,9 @@ def decode_lanes(buffers: Sequence[bytes], visibility_rows: Sequence[Span],
         (N = sum of ``counts``).
 
     Raises:
-        RowsRejected: a visibility row that is not numbers in [0, 1], an ``xyz`` row that is
-            not numbers or that is shorter than its lane's last visible point, or whose
-            length differs from its visibility row where the decoder reads it to its end.
+        RowsRejected: a visibility row that is not numbers in [0, 1], an ``xyz`` row whose
+            length differs from its visibility row's or whose numbers up to the lane's last
+            visible point are not JSON numbers.
     """
     if decoder_name() == 'compiled':
         return _compiled_lanes(buffers, visibility_rows, xyz_rows, fallbacks)

@@ -29,8 +29,9 @@ layout it does not decode, e.g. a category written ``3.0``) goes to the *validat
 :class:`~..input_errors.LaneDataError` that the datasets raise for the same file (same
 message: file and field) or, for a valid file, gives the record (a counted fallback). Fallbacks
 are counted only for files that are read. Not checked by the byte locator: the ``uv`` numbers
-and the ``xyz`` tokens after the last visible point of a row, which are never decoded (the
-``msgspec`` locator checks their JSON syntax and number).
+and the syntax of the ``xyz`` tokens after the last visible point of a row, which are counted
+(every row must hold as many numbers as its visibility row) but never decoded (the
+``msgspec`` locator checks their JSON syntax).
 """
 from typing import List, NamedTuple, Tuple
 
@@ -111,7 +112,6 @@ class _Located(NamedTuple):
     buffers: List[bytes]
     xyz_rows: List[List[Span]]
     visibility_rows: List[Span]
-    checked_rows: bool  # the row lengths were checked while locating
 
 
 def _locate_by_scan(data: bytes) -> _Located:
@@ -132,7 +132,7 @@ def _locate_by_scan(data: bytes) -> _Located:
         raise ScanDeclined('xyz must have 3 rows and visibility 1')
     return _Located(skeleton.file_path, skeleton.intrinsic, skeleton.extrinsic,
                     [lane.category for lane in lanes], [data] * len(lanes), xyz_rows,
-                    [rows[0] for rows in visibility_rows], False)
+                    [rows[0] for rows in visibility_rows])
 
 
 def _raw_xyz_rows(raw: bytes) -> List[Span]:
@@ -170,7 +170,7 @@ def _locate_by_msgspec(data: bytes) -> _Located:
         visibility_rows.append((len(xyz) + 1, len(xyz) + len(visibility) - 1))
     return _Located(skeleton.file_path, skeleton.intrinsic, skeleton.extrinsic,
                     [lane.category for lane in skeleton.lane_lines], buffers, xyz_rows,
-                    visibility_rows, True)
+                    visibility_rows)
 
 
 def _decode(located: _Located, fallbacks: List[str]) -> OpenLaneGTRecord:
@@ -189,11 +189,6 @@ def _decode(located: _Located, fallbacks: List[str]) -> OpenLaneGTRecord:
                                 np.zeros(0, dtype=np.int64), np.zeros(0), categories)
     visibility, points = decode_lanes(located.buffers, located.visibility_rows,
                                       located.xyz_rows, fallbacks)
-    if located.checked_rows:
-        for buffer, rows, size in zip(located.buffers, located.xyz_rows, visibility.sizes):
-            for start, close in rows:
-                if (buffer.count(b',', start, close) + 1 if close > start else 0) != size:
-                    raise _Rejected
     return OpenLaneGTRecord(located.file_path, extrinsic, points,
                             np.array(visibility.counts, dtype=np.int64), visibility.values,
                             categories)
