@@ -282,6 +282,36 @@ static PyObject *decode_rows(PyObject *self, PyObject *args) {
     return PyBool_FromLong(ok);
 }
 
+/* The visibility row [p, end) (first token at p, no whitespace after the last) when it is
+ * "d.0" cells (d = 0 or 1) joined by "," or ", " (json.dumps' layouts): stats as in
+ * row_visibility, checked cell by cell without branches. 0 if the row is laid out otherwise
+ * (the caller reads it token by token). */
+static int binary_cells(const unsigned char *p, const unsigned char *end, int64_t *stats) {
+    Py_ssize_t length = end - p, stride, cells, i;
+    int64_t first = 0, stop = 0, count = 0;
+    int ok = 1;
+    if (length < 3) return 0;
+    stride = length >= 5 && p[3] == ',' && p[4] == ' ' ? 5 : 4;
+    if ((length - 3) % stride != 0) return 0;
+    cells = (length - 3) / stride + 1;
+    for (i = 0; i < cells; i++) {
+        const unsigned char *cell = p + i * stride;
+        int one = cell[0] == '1';
+        ok &= (one | (cell[0] == '0')) & (cell[1] == '.') & (cell[2] == '0');
+        if (i + 1 < cells) ok &= (cell[3] == ',') & ((stride == 4) | (cell[4] == ' '));
+        first = one && count == 0 ? i : first;
+        stop = one ? i + 1 : stop;
+        count += one;
+    }
+    if (!ok) return 0;
+    stats[0] = cells;
+    stats[1] = first;
+    stats[2] = stop;
+    stats[3] = count;
+    stats[4] = 1;
+    return 1;
+}
+
 /* Read the visibility row body [p, end): every number must lie in [0, 1]. stats gets
  * (size, first, stop, count, binary): its numbers, the index of the first value > 0 and one
  * past the last (0, 0 if none), the values > 0, and 1 if every value is 0 or 1. Returns 0, or
@@ -289,7 +319,10 @@ static PyObject *decode_rows(PyObject *self, PyObject *args) {
 static int row_visibility(const unsigned char *p, const unsigned char *end,
                           const unsigned char *readable_end, int64_t *stats) {
     int64_t size = 0, first = 0, stop = 0, count = 0, binary = 1;
+    const unsigned char *last = end;
     p = skip_space(p, end);
+    while (last > p && is_space(last[-1])) last--;
+    if (binary_cells(p, last, stats)) return 0;
     while (p < end) {
         double value;
         if (end - p >= 3 && (p[0] == '0' || p[0] == '1') && p[1] == '.' && p[2] == '0' &&
@@ -408,6 +441,72 @@ done:
     result = PyTuple_Pack(2, stats_bytes, points);
     Py_DECREF(stats_bytes);
     Py_DECREF(points);
+    return result;
+}
+
+PyDoc_STRVAR(decode_number_grid_doc,
+"decode_number_grid(data, width) -> bytes or None\n\n"
+"data: a JSON array of rows of exactly width numbers, e.g. [[x, y, z], ...] (JSON whitespace\n"
+"allowed). Returns the float64 numbers, row after row, as bytes; None (nothing raised) for\n"
+"anything else (another layout, a row of another length, a token that is not a finite JSON\n"
+"number, bytes after the array).");
+
+static PyObject *decode_number_grid(PyObject *self, PyObject *args) {
+    Py_buffer view;
+    Py_ssize_t width, rows = 0, capacity;
+    PyObject *result = NULL;
+    const unsigned char *p, *end, *readable_end;
+    double *values;
+    int ok = 0;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "y*n", &view, &width)) return NULL;
+    p = view.buf;
+    end = readable_end = p + view.len;
+    /* at most one row per 2 * width + 1 bytes ("[n]" is 3 bytes for width 1) */
+    capacity = width > 0 ? view.len / (2 * width + 1) + 1 : 0;
+    result = PyBytes_FromStringAndSize(NULL, capacity * width * (Py_ssize_t)sizeof(double));
+    if (result == NULL || width <= 0) goto done;
+    values = (double *)PyBytes_AS_STRING(result);
+    p = skip_space(p, end);
+    if (p == end || *p != '[') goto done;
+    p = skip_space(p + 1, end);
+    if (p < end && *p == ']') {
+        ok = 1;
+        p++;
+    }
+    while (!ok) {
+        Py_ssize_t k;
+        if (p == end || *p != '[' || rows == capacity) goto done;
+        p++;
+        for (k = 0; k < width; k++) {
+            p = skip_space(p, end);
+            p = parse_number(p, end, readable_end, values + rows * width + k);
+            if (p == NULL) goto done;
+            p = skip_space(p, end);
+            if (p == end || *p != (k + 1 < width ? ',' : ']')) goto done;
+            p++;
+        }
+        rows++;
+        p = skip_space(p, end);
+        if (p == end) goto done;
+        if (*p == ']') {
+            ok = 1;
+            p++;
+        } else if (*p == ',') {
+            p = skip_space(p + 1, end);
+        } else {
+            goto done;
+        }
+    }
+    ok = skip_space(p, end) == end;
+done:
+    PyBuffer_Release(&view);
+    if (result == NULL) return NULL;
+    if (!ok) {
+        Py_DECREF(result);
+        Py_RETURN_NONE;
+    }
+    if (_PyBytes_Resize(&result, rows * width * (Py_ssize_t)sizeof(double)) != 0) return NULL;
     return result;
 }
 
@@ -569,6 +668,7 @@ static PyMethodDef methods[] = {
     {"decode_rows", decode_rows, METH_VARARGS, decode_rows_doc},
     {"decode_visible_lanes", decode_visible_lanes, METH_VARARGS, decode_visible_lanes_doc},
     {"locate_arrays", locate_arrays, METH_VARARGS, locate_arrays_doc},
+    {"decode_number_grid", decode_number_grid, METH_VARARGS, decode_number_grid_doc},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {

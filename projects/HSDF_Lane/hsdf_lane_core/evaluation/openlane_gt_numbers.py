@@ -50,15 +50,16 @@ class RowsRejected(Exception):
 
 
 class Visibility(NamedTuple):
-    """Per lane: number of points, index of its first visible point and one past its last
-    (0, 0 if none) and number of visible points; ``mask`` (sum(stop - first),) bool over the
-    points first..stop of every lane (None when they are all visible, OpenLane's usual case)
-    and ``values`` (N,) float64, the visibility of the visible points."""
+    """Per lane (lists or int64 arrays): number of points, index of its first visible point
+    and one past its last (0, 0 if none) and number of visible points; ``mask``
+    (sum(stop - first),) bool over the points first..stop of every lane (None when they are
+    all visible, OpenLane's usual case) and ``values`` (N,) float64, the visibility of the
+    visible points."""
 
-    sizes: List[int]
-    firsts: List[int]
-    stops: List[int]
-    counts: List[int]
+    sizes: Sequence[int]
+    firsts: Sequence[int]
+    stops: Sequence[int]
+    counts: Sequence[int]
     mask: Optional[np.ndarray]
     values: np.ndarray
 
@@ -112,9 +113,8 @@ def _compiled_lanes(buffers: Sequence[bytes], visibility_rows: Sequence[Span],
     stats = np.frombuffer(decoded[0], dtype=np.int64).reshape(-1, 5)
     sizes, firsts, stops, counts, binary = stats.T
     if decoded[1] is not None:  # binary rows, visible points contiguous: OpenLane's layout
-        return Visibility(sizes.tolist(), firsts.tolist(), stops.tolist(), counts.tolist(),
-                          None, np.ones(int(counts.sum()))), \
-            np.frombuffer(decoded[1]).reshape(3, -1)
+        points = np.frombuffer(decoded[1]).reshape(3, -1)
+        return Visibility(sizes, firsts, stops, counts, None, np.ones(points.shape[1])), points
     if not binary.all():
         fallbacks.append('gt_visibility_not_binary')
     # Gaps or fractional values: the visibility values over first..stop of every row, then
@@ -124,8 +124,7 @@ def _compiled_lanes(buffers: Sequence[bytes], visibility_rows: Sequence[Span],
     if not _json_number_rows.decode_rows(buffer, ranges, between):
         raise RowsRejected
     mask = between > 0
-    visibility = Visibility(sizes.tolist(), firsts.tolist(), stops.tolist(),
-                            counts.tolist(), mask, between[mask])
+    visibility = Visibility(sizes, firsts, stops, counts, mask, between[mask])
     xyz_ranges = np.concatenate([
         np.column_stack([spans[:, 2 + 2 * axis:4 + 2 * axis], firsts, stops - firsts, sizes])
         for axis in range(3)

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..camera_frames import openlane_lane_to_ground
 from .fast_path import record_fallback
+from .openlane_gt_numbers import _json_number_rows, decoder_name
 from .openlane_gt_reader import read_openlane_gt
 from .openlane_protocol import LaneGroups, OpenLaneInputError
 
@@ -64,7 +65,20 @@ class _PredFrame(msgspec.Struct):
     file_path: str = ''
 
 
+class _RawPredLane(msgspec.Struct):
+    xyz: msgspec.Raw
+    category: int
+
+
+class _RawPredFrame(msgspec.Struct):
+    lane_lines: List[_RawPredLane]
+    file_path: str = ''
+
+
 _PRED_DECODER = msgspec.json.Decoder(_PredFrame)
+#: msgspec checks the JSON of the whole file and keeps each lane's ``xyz`` as raw bytes for
+#: the compiled number decoder.
+_RAW_PRED_DECODER = msgspec.json.Decoder(_RawPredFrame)
 
 
 def frame_key(path: str) -> str:
@@ -219,8 +233,27 @@ def parse_pred_frame(content, source: str) -> OpenLaneFrame:
     return OpenLaneFrame(file_path, lanes, [np.ones(len(lane)) for lane in lanes], categories)
 
 
+def _decode_pred_compiled(data: bytes) -> Optional[LaneGroups]:
+    """:func:`_decode_pred_fast` with the compiled number decoder for the points."""
+    try:
+        frame = _RAW_PRED_DECODER.decode(data)
+    except (msgspec.DecodeError, UnicodeDecodeError):
+        return None
+    lanes = [_json_number_rows.decode_number_grid(lane.xyz, 3) for lane in frame.lane_lines]
+    if any(lane is None or not lane for lane in lanes):  # another layout, or an empty lane
+        return None
+    points = np.frombuffer(bytearray(b''.join(lanes))).reshape(-1, 3)  # writeable
+    counts = np.array([len(lane) // 24 for lane in lanes], dtype=np.int64)
+    return LaneGroups(frame.file_path, points, counts, np.ones(points.shape[0]),
+                      np.array([lane.category for lane in frame.lane_lines], dtype=np.int64))
+
+
 def _decode_pred_fast(data: bytes) -> Optional[LaneGroups]:
-    """Typed ``msgspec`` decode of a well-formed prediction JSON; None for anything else."""
+    """Typed ``msgspec`` decode of a well-formed prediction JSON; None for anything else.
+    The numbers are decoded by the compiled decoder where it is used
+    (:func:`.openlane_gt_numbers.decoder_name`), else by ``msgspec``."""
+    if decoder_name() == 'compiled':
+        return _decode_pred_compiled(data)
     try:
         frame = _PRED_DECODER.decode(data)
     except (msgspec.DecodeError, UnicodeDecodeError):
