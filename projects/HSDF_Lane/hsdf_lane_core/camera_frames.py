@@ -116,8 +116,23 @@ def openlane_lane_to_ground(xyz, extrinsic) -> np.ndarray:
     xyz = np.asarray(xyz, dtype=np.float64)
     if xyz.ndim != 2 or xyz.shape[0] != 3:
         raise ValueError(f'xyz must have shape (3, n), got {xyz.shape}')
-    cam_to_ground = openlane_opencv_cam_to_ground(extrinsic)
-    return (cam_to_ground[:3, :3] @ (_WAYMO_TO_OPENCV_CAM @ xyz) + cam_to_ground[:3, 3:4]).T
+    return openlane_lane_to_ground_unchecked(xyz, check_rigid(extrinsic, 'extrinsic'))
+
+
+def openlane_lane_to_ground_unchecked(xyz: np.ndarray, extrinsic: np.ndarray) -> np.ndarray:
+    """:func:`openlane_lane_to_ground` without the checks (the same arithmetic, the same
+    numbers), for callers that validated both arrays already (the evaluation's GT reader).
+
+    Args:
+        xyz (np.ndarray): (3, n) float64 lane points in the Waymo camera frame.
+        extrinsic (np.ndarray): (4, 4) float64 rigid Waymo camera -> vehicle transform.
+
+    Returns:
+        np.ndarray: (n, 3) float64 points in the ground frame.
+    """
+    rotation = _R_VG_INV @ extrinsic[:3, :3] @ R_VG @ R_GC  # as in openlane_opencv_cam_to_ground
+    height = np.array([[0.0], [0.0], [extrinsic[2, 3]]])
+    return (rotation @ (_WAYMO_TO_OPENCV_CAM @ xyz) + height).T
 
 
 def ground_to_openlane_lane(points, extrinsic) -> np.ndarray:

@@ -24,7 +24,7 @@ from typing import Iterator, List, NamedTuple, Optional, Sequence, Tuple, Union
 import msgspec
 import numpy as np
 
-from ..camera_frames import openlane_lane_to_ground
+from ..camera_frames import openlane_lane_to_ground_unchecked
 from .fast_path import record_fallback
 from .openlane_gt_numbers import _json_number_rows, decoder_name
 from .openlane_gt_reader import read_openlane_gt
@@ -175,7 +175,8 @@ def read_gt_groups(path: str) -> LaneGroups:
             the datasets give for it.
     """
     record = read_openlane_gt(_read_bytes(path, 'GT'), path)  # extrinsic checked there
-    return LaneGroups(record.file_path, openlane_lane_to_ground(record.xyz, record.extrinsic),
+    return LaneGroups(record.file_path,
+                      openlane_lane_to_ground_unchecked(record.xyz, record.extrinsic),
                       record.counts, record.visibility, record.categories)
 
 
