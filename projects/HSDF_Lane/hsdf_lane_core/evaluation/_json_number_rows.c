@@ -157,6 +157,31 @@ static const unsigned char *parse_number(const unsigned char *p, const unsigned 
         p++;
     }
     if (p >= end) return NULL;
+#if EIGHT_DIGITS_AT_ONCE && FAST_PATH_EXACT
+    /* The usual token, read without a loop: 1-7 integer digits (a leading zero only alone),
+     * '.', 1-7 fraction digits, no exponent; at most 14 digits, so exact as below. */
+    if (readable_end - p >= 16) {
+        uint64_t head, tail;
+        int whole, fraction;
+        memcpy(&head, p, 8);
+        whole = leading_digit_count(head);
+        if (whole >= 1 && whole < 8 && p[whole] == '.' && (p[0] != '0' || whole == 1)) {
+            memcpy(&tail, p + whole + 1, 8);
+            fraction = leading_digit_count(tail);
+            if (fraction >= 1 && fraction < 8) {
+                const unsigned char *after = p + whole + 1 + fraction;
+                if (after <= end && (after == end || (*after != 'e' && *after != 'E'))) {
+                    uint64_t digits_read =
+                        digits_value(head, whole) * INTEGER_POWERS_OF_TEN[fraction] +
+                        digits_value(tail, fraction);
+                    double magnitude = (double)(int64_t)digits_read / POWERS_OF_TEN[fraction];
+                    *value = negative ? -magnitude : magnitude;
+                    return after;
+                }
+            }
+        }
+    }
+#endif
     if (*p == '0') {
         p++;
     } else if (*p >= '1' && *p <= '9') {
