@@ -10,6 +10,11 @@ CPU time of all its processes (less sensitive than wall time to other load on th
 and the peak resident memory of the process tree (from one more run, sampled every 5 ms so
 that the sampling does not slow the timed runs). Every setting must give the same metrics.
 
+Timed processes run as Python runs on a user's machine: bytecode caching allowed and the
+caches of our evaluation package, the kit and a ``--baseline`` checkout written before the
+timing (a ``PYTHONDONTWRITEBYTECODE`` of the calling shell is dropped for them; with it, every
+run would compile the sources again, ~27 ms for our package).
+
 The speed-up is over the official kit **measured in the same run** when ``--kit DIR`` names a
 checkout of the kit's ``lane3d`` folder (``eval_3D_lane.py`` and ``utils/``; it is run
 unmodified in a fresh process, ``LaneEval.bench_one_submit`` on the same files, and its
@@ -40,7 +45,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import NamedTuple, Tuple
+from typing import NamedTuple, Sequence, Tuple
 
 import numpy as np
 
@@ -214,10 +219,29 @@ def kit_command(kit_dir: str, root: str) -> list:
             osp.join(root, 'pred'), osp.join(root, 'test_list.txt')]
 
 
+def run_env() -> dict:
+    """The environment of every timed process: this one's, with the repository on the path
+    and bytecode caching allowed (``PYTHONDONTWRITEBYTECODE`` removed), as Python runs on a
+    user's machine; :func:`precompile` writes the caches before the timing."""
+    env = dict(os.environ, PYTHONPATH=REPO_ROOT)
+    env.pop('PYTHONDONTWRITEBYTECODE', None)
+    return env
+
+
+def precompile(folders: Sequence[str]) -> None:
+    """Write the bytecode caches of the Python sources under ``folders`` (our evaluation
+    package, the kit, a baseline checkout), so that no timed run compiles them: a program's
+    first run on a machine does that once, every later run reads the caches (installed
+    packages have theirs from pip). Folders that cannot be written are left as they are."""
+    import compileall
+    for folder in folders:
+        compileall.compile_dir(folder, quiet=2)
+
+
 def time_cli(command: list) -> Tuple[float, float, str]:
     """Wall time and CPU time (user + system, all processes of the run) of one run in
     seconds, and its stdout; a fresh process, nothing else measured."""
-    env = dict(os.environ, PYTHONPATH=REPO_ROOT)
+    env = run_env()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     done = subprocess.run(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -232,13 +256,13 @@ def time_cli(command: list) -> Tuple[float, float, str]:
 
 #: What every run of the CLI pays before reading a file: the interpreter and the libraries the
 #: evaluation imports (NumPy dominates: its 1.26 import loads OpenBLAS and most submodules).
-STARTUP_FLOOR = 'import argparse, json, msgspec, numpy, orjson'
+STARTUP_FLOOR = 'import argparse, json, msgspec, numpy'
 
 
 def startup_floor_seconds(repeats: int) -> Tuple[float, float]:
     """Best wall time (of ``repeats`` fresh processes) of a bare interpreter and of one that
     imports the CLI's libraries with the CLI's one-thread BLAS setting."""
-    env = dict(os.environ, OPENBLAS_NUM_THREADS='1', OMP_NUM_THREADS='1', MKL_NUM_THREADS='1')
+    env = dict(run_env(), OPENBLAS_NUM_THREADS='1', OMP_NUM_THREADS='1', MKL_NUM_THREADS='1')
     figures = []
     for code in ('pass', STARTUP_FLOOR):
         runs = []
@@ -252,7 +276,7 @@ def startup_floor_seconds(repeats: int) -> Tuple[float, float]:
 
 def peak_rss_mb(command: list) -> float:
     """Peak resident memory of the process tree (sampled every 5 ms) in MB."""
-    env = dict(os.environ, PYTHONPATH=REPO_ROOT)
+    env = run_env()
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, env=env)
     peak = 0
     while process.poll() is None:
@@ -408,6 +432,14 @@ def main() -> None:
            'figures QUOTED from docs/evaluation.md (no --kit given), not measured'))
     header = (f'{"frames":>6} {"GT MB":>6} {"setting":>16} {"best s":>7} {"median s":>8} '
               f'{"CPU s":>6} {"speed-up":>12} {"peak MB":>8} {"RSS / kit":>9}')
+    compiled = [osp.join(REPO_ROOT, 'projects', 'HSDF_Lane', 'hsdf_lane_core')]
+    compiled += [args.kit] if args.kit else []
+    compiled += [osp.join(osp.dirname(osp.dirname(osp.abspath(args.baseline))), 'projects')
+                 ] if args.baseline else []
+    precompile(compiled)
+    print('bytecode caches written before the timing (compileall) for: ' + ', '.join(compiled) +
+          ('; PYTHONDONTWRITEBYTECODE of this shell dropped for the timed runs'
+           if 'PYTHONDONTWRITEBYTECODE' in os.environ else ''))
     bare, floor = startup_floor_seconds(max(args.repeats, 5))
     rows = []
     print(header)

@@ -16,7 +16,6 @@ cache gives the metrics of one from the JSON exactly (tested).
 """
 import os
 import os.path as osp
-import tempfile
 from typing import List, NamedTuple, Optional, Sequence
 
 import numpy as np
@@ -110,6 +109,7 @@ def save_gt_cache(path: str, gt_dir: str, frames: Sequence[str],
         visibility=np.concatenate([np.zeros(0)] + [group.visibility for group in groups]),
         categories=np.concatenate([np.zeros(0, np.int64)] +
                                   [group.categories for group in groups]))
+    import tempfile  # only when a cache is written (~3 ms of imports otherwise)
     handle, temporary = tempfile.mkstemp(suffix='.npz', dir=directory)
     try:
         with os.fdopen(handle, 'wb') as file:

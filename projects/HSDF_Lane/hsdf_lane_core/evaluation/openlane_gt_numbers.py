@@ -27,7 +27,6 @@ from typing import List, NamedTuple, Optional, Sequence, Tuple
 
 import msgspec
 import numpy as np
-import orjson
 
 try:
     from . import _json_number_rows
@@ -223,6 +222,7 @@ def _decode_prefixes(buffers: Sequence[bytes], xyz_rows: Sequence[Sequence[Span]
     if b'"' in joined or b'u' in joined or b'l' in joined or \
             joined.count(b'[') != len(spans) - 1:  # a string, literal or nested array
         raise RowsRejected
+    import orjson  # the Python decoder only
     try:
         decoded = orjson.loads(b'[[' + joined + b']]')
     except orjson.JSONDecodeError:
