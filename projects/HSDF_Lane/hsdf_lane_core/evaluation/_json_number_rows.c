@@ -23,6 +23,9 @@
 #include <float.h>
 #include <stdint.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #if defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD == 0
 #define FAST_PATH_EXACT 1 /* double arithmetic is done in double precision */
@@ -228,9 +231,21 @@ static const unsigned char *parse_number(const unsigned char *p, const unsigned 
     return p;
 }
 
-/* The commas in [p, end) (a loop the compiler vectorizes). */
+/* The commas in [p, end). With SSE2, 16 bytes per step: matches are added up in 8-bit lanes
+ * (at most 255 steps) and the lanes summed with a sum of absolute differences. */
 static Py_ssize_t count_commas(const unsigned char *p, const unsigned char *end) {
     Py_ssize_t commas = 0;
+#if defined(__SSE2__)
+    const __m128i comma = _mm_set1_epi8(','), zero = _mm_setzero_si128();
+    while (end - p >= 16) {
+        __m128i lanes = zero, sums;
+        int steps;
+        for (steps = 0; steps < 255 && end - p >= 16; steps++, p += 16)
+            lanes = _mm_sub_epi8(lanes, _mm_cmpeq_epi8(_mm_loadu_si128((const __m128i *)p), comma));
+        sums = _mm_sad_epu8(lanes, zero);
+        commas += _mm_cvtsi128_si32(sums) + _mm_cvtsi128_si32(_mm_srli_si128(sums, 8));
+    }
+#endif
     for (; p < end; p++) commas += *p == ',';
     return commas;
 }
