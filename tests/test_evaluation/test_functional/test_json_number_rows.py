@@ -1,7 +1,7 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """The compiled number decoder (``_json_number_rows.c``): tokens convert exactly as
-``json.loads`` + float64 do, the JSON number grammar is enforced, the row rules hold, and the compiled
-locator and reader agree with the pure-Python ones on valid, odd and broken files."""
+``json.loads`` + float64 do, the JSON number grammar is enforced, the row rules hold, and the
+compiled locator and reader agree with the pure-Python ones on valid, odd and broken files."""
 import json
 import struct
 
@@ -149,9 +149,10 @@ def test_visible_lanes_that_need_the_general_path_or_break_the_rules():
     fraction, spans = _lanes(('0.5, 1', '1, 2', '4, 5', '7, 8'))
     stats, points = compiled.decode_visible_lanes(fraction, spans)
     assert points is None and np.frombuffer(stats, dtype=np.int64).tolist() == [2, 0, 2, 2, 0]
-    for lane in [('1.5', '1', '2', '3'), ('-0.1', '1', '2', '3'), ('1.0, 1.0', '1', '2, 3', '4, 5'),
-                 ('1.0, 0.0', '1, 2', '3, 4', '5'), ('1.0', '1, 2', '3', '4'), ('1.0', 'x', '2', '3'),
-                 ('1.0,', '1', '2', '3')]:
+    broken = [('1.5', '1', '2', '3'), ('-0.1', '1', '2', '3'), ('1.0, 1.0', '1', '2, 3', '4, 5'),
+              ('1.0, 0.0', '1, 2', '3, 4', '5'), ('1.0', '1, 2', '3', '4'),
+              ('1.0', 'x', '2', '3'), ('1.0,', '1', '2', '3')]
+    for lane in broken:
         data, spans = _lanes(lane)
         assert compiled.decode_visible_lanes(data, spans) is None, lane
 

@@ -14,11 +14,14 @@ in pairwise different columns, the flow must send one unit through every GT row 
 other assignment costs strictly more, so that assignment is the only optimum and every exact
 solver returns it (likewise per prediction column when ``G > P``). This test runs for all
 frames of a batch at once (:func:`assign_lanes_in_frames`); every other frame goes to
-OR-Tools, which is imported on first use (35-50 ms). Enumerating the assignments of small tied
-frames to skip the solver was measured and removed: on 1000 frames it made the scoring slower
-(0.82 s instead of 0.62 s once OR-Tools is loaded, ``docs/evaluation.md``, "Speed"), and sets
-that large hold frames with several optima, which need OR-Tools anyway.
+OR-Tools, which is imported on first use (30-50 ms, see :func:`_min_cost_flow_class`).
+Enumerating the assignments of small tied frames to skip the solver was measured and
+removed: on 1000 frames it made the scoring slower (0.82 s instead of 0.62 s once OR-Tools is
+loaded, ``docs/evaluation.md``, "Speed"), and sets that large hold frames with several
+optima, which need OR-Tools anyway.
 """
+import os
+import sys
 from typing import Optional, Tuple
 
 import numpy as np
@@ -31,8 +34,28 @@ from .fast_path import record_path
 _SAFE_COST = 2**31
 
 
+def _min_cost_flow_class():
+    """OR-Tools' ``SimpleMinCostFlow``, imported on first use with lazy symbol binding.
+
+    Python loads extension modules with ``RTLD_NOW``, which resolves every symbol of
+    OR-Tools' C++ library and its ~40 shared dependencies at import (45 ms here); with
+    ``RTLD_LAZY`` (the C default) the functions are resolved when first called, and the
+    import takes 32 ms (``docs/evaluation.md``, "Speed"). The flags are restored at once.
+    """
+    loaded = 'ortools.graph.python.min_cost_flow' in sys.modules
+    if not loaded and hasattr(sys, 'getdlopenflags'):  # Unix only; elsewhere a plain import
+        flags = sys.getdlopenflags()
+        sys.setdlopenflags((flags & ~os.RTLD_NOW) | os.RTLD_LAZY)
+        try:
+            import ortools.graph.python.min_cost_flow  # noqa: F401
+        finally:
+            sys.setdlopenflags(flags)
+    from ortools.graph.python.min_cost_flow import SimpleMinCostFlow
+    return SimpleMinCostFlow
+
+
 def _solve_min_cost_flow(cost: np.ndarray) -> Tuple[np.ndarray, np.ndarray, bool]:
-    from ortools.graph.python.min_cost_flow import SimpleMinCostFlow  # ~50 ms, on first use
+    SimpleMinCostFlow = _min_cost_flow_class()
 
     num_gt, num_pred = cost.shape
     empty = np.zeros(0, dtype=np.int64)

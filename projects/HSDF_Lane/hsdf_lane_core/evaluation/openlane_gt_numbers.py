@@ -15,7 +15,8 @@ Two decoders give the same arrays bit for bit (``tests/.../test_openlane_gt_numb
 
 The compiled one is used when it is importable, unless the environment variable
 ``HSDF_LANE_GT_DECODER=python`` (read at import) asks for the other (to compare them, or to
-rule the compiled code out). ``docs/evaluation.md``, "The compiled number decoder", has the measurements.
+rule the compiled code out); ``docs/evaluation.md``, "The compiled number decoder", has the
+measurements.
 Both check that every ``xyz`` row has as many numbers as the visibility row (the numbers
 after the last visible point are counted by their commas, not decoded) and count the
 ``gt_visibility_not_binary`` fallback for visibility rows that are not all 0 / 1 (the Python
