@@ -61,3 +61,14 @@ def test_gt_cache_settings_are_timed_after_the_run_that_writes_the_cache(tmp_pat
     assert (tmp_path / 'frames_3' / 'gt_cache.npz').is_file()
     assert bench.cli_command(str(tmp_path), 0, 'out.json', gt_cache=True)[-2:] == [
         '--gt-cache', str(tmp_path / 'gt_cache.npz')]
+
+
+def test_timed_runs_may_write_bytecode_and_the_caches_are_written_first(tmp_path, monkeypatch):
+    monkeypatch.setenv('PYTHONDONTWRITEBYTECODE', '1')
+    env = bench.run_env()
+    assert 'PYTHONDONTWRITEBYTECODE' not in env and env['PYTHONPATH'] == REPO_ROOT
+    (tmp_path / 'pkg').mkdir()
+    (tmp_path / 'pkg' / 'module.py').write_text('VALUE = 1\n')
+    bench.precompile([str(tmp_path / 'pkg')])
+    assert [path.name for path in (tmp_path / 'pkg' / '__pycache__').iterdir()] == [
+        f'module.{sys.implementation.cache_tag}.pyc']

@@ -10,6 +10,8 @@ import pytest
 
 from projects.HSDF_Lane.hsdf_lane_core.evaluation import fast_path, openlane_gt_numbers
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_gt_reader import read_openlane_gt
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_io import read_pred_groups
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import OpenLaneInputError
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_gt_scan import (
     ScanDeclined, locate_arrays_in_python)
 from projects.HSDF_Lane.hsdf_lane_core.input_errors import LaneDataError
@@ -246,3 +248,50 @@ def test_the_unchecked_tail_is_counted_not_decoded():
     shorter = content[:tail] + content[tail + 5:]  # one number fewer in the last row
     assert _read(shorter, 'compiled')[1] == _read(shorter, 'python')[1] == (
         'm.json: field "lane_lines[0].xyz" is not a numeric array (rows of different lengths)')
+
+
+def test_number_grids_decode_rows_of_a_fixed_width():
+    grid = compiled.decode_number_grid(b' [ [1, 2.5, -3e2] ,[4,5,6]\n] ', 3)
+    assert np.frombuffer(grid).tolist() == [1, 2.5, -300, 4, 5, 6]
+    assert compiled.decode_number_grid(b'[]', 3) == b''
+    for refused in [b'[[1, 2]]', b'[[1, 2, 3, 4]]', b'[[1, 2, 3],]', b'[[1, 2, 3]] x', b'[1, 2, 3]',
+                    b'[[1, 2, "3"]]', b'[[1, 2, 3]', b'[[1, 2, NaN]]', b'{}', b'', b'[[1, 2, 3]][]']:
+        assert compiled.decode_number_grid(refused, 3) is None, refused
+
+
+def _pred_read(content: bytes, decoder: str, tmp_path):
+    path = tmp_path / 'p.json'
+    path.write_bytes(content)
+    previous = openlane_gt_numbers.use_decoder(decoder)
+    try:
+        fast_path.take_counts()
+        groups = read_pred_groups(str(path))
+        return ('groups', groups.file_path, groups.points.tobytes(), groups.counts.tolist(),
+                groups.categories.tolist(), fast_path.take_counts()[0])
+    except OpenLaneInputError as error:
+        return ('error', str(error).replace(str(path), 'p.json'), fast_path.take_counts()[0])
+    finally:
+        openlane_gt_numbers.use_decoder(previous)
+
+
+def test_predictions_read_the_same_with_both_decoders(monkeypatch, tmp_path):
+    monkeypatch.delenv(fast_path.STRICT_ENV, raising=False)
+    rng = np.random.default_rng(11)
+    base = json.dumps(dict(file_path='validation/s/1.jpg', lane_lines=[
+        dict(xyz=np.round(rng.normal(0, 10, (4, 3)), 4).tolist(), category=int(idx + 1))
+        for idx in range(2)])).encode()
+    alphabet = list('[]{},:" 0123456789.-eE') + ['"xyz": [', 'NaN', '1e999']
+    outcomes = set()
+    for _ in range(300):
+        at = int(rng.integers(0, len(base)))
+        kind = rng.integers(0, 3)
+        if kind == 0:
+            content = base[:at] + base[at + int(rng.integers(1, 4)):]
+        elif kind == 1:
+            content = base[:at] + str(rng.choice(alphabet)).encode() + base[at:]
+        else:
+            content = base[:at] + base[at:at + int(rng.integers(1, 30))] * 2 + base[at:]
+        compiled_read = _pred_read(content, 'compiled', tmp_path)
+        assert compiled_read == _pred_read(content, 'python', tmp_path), content
+        outcomes.add(compiled_read[0])
+    assert outcomes == {'groups', 'error'}

@@ -716,4 +716,16 @@ static struct PyModuleDef module = {
     "Rows of JSON numbers decoded straight into doubles (see openlane_gt_numbers.py).", -1,
     methods, NULL, NULL, NULL, NULL};
 
-PyMODINIT_FUNC PyInit__json_number_rows(void) { return PyModule_Create(&module); }
+/* Raised with every change of what a function accepts or returns; openlane_gt_numbers.py
+ * refuses a build of another version (a stale build after an update of this file). */
+#define INTERFACE_VERSION 1
+
+PyMODINIT_FUNC PyInit__json_number_rows(void) {
+    PyObject *created = PyModule_Create(&module);
+    if (created != NULL && PyModule_AddIntConstant(created, "INTERFACE_VERSION",
+                                                   INTERFACE_VERSION) != 0) {
+        Py_DECREF(created);
+        return NULL;
+    }
+    return created;
+}

@@ -24,14 +24,24 @@ decoder also for 0 / 1 written otherwise than ``0.0`` / ``1.0``, e.g. ``1``).
 """
 import os
 import struct
+import warnings
 from typing import List, NamedTuple, Optional, Sequence, Tuple
 
 import msgspec
 import numpy as np
 
+#: The ``INTERFACE_VERSION`` of ``_json_number_rows.c`` this module is written for.
+COMPILED_INTERFACE_VERSION = 1
+
 try:
     from . import _json_number_rows
 except ImportError:  # built without a C compiler: the pure-Python decoder only
+    _json_number_rows = None
+if _json_number_rows is not None and getattr(_json_number_rows, 'INTERFACE_VERSION',
+                                             None) != COMPILED_INTERFACE_VERSION:
+    warnings.warn(f'{_json_number_rows.__file__} was built from another version of '
+                  '_json_number_rows.c (rebuild it: pip install -e .); the evaluation reads the '
+                  'GT with the pure-Python decoder')
     _json_number_rows = None
 
 #: ``(first byte after '[', index of ']')`` of a row in its buffer.
@@ -41,8 +51,7 @@ _ROW_DECODER = msgspec.json.Decoder(List[float])
 _DIGIT_ONE = ord('1')
 _TEMPLATES = [np.zeros(0, dtype=np.uint8)] * 2
 _WHITESPACE = b' \t\n\r'
-_SPACE_AT_A_POINT = [pair for space in (b' ', b'\t', b'\n', b'\r')
-                     for pair in (b'.' + space, space + b'.')]
+_POINT, _SPACE = ord('.'), ord(' ')
 
 
 class RowsRejected(Exception):
@@ -168,6 +177,14 @@ def _cell_template(length: int) -> Tuple[np.ndarray, np.ndarray]:
     return _TEMPLATES[0][:length], _TEMPLATES[1][:length]
 
 
+def _space_at_a_point(text: bytes) -> bool:
+    """Whether a byte <= ``' '`` (whitespace or a control character) touches a ``'.'``: such
+    a token (``0. 0``) is not a JSON number, though removing the whitespace would make one."""
+    codes = np.frombuffer(text, dtype=np.uint8)
+    point, space = codes == _POINT, codes <= _SPACE
+    return bool((point[1:] & space[:-1]).any() or (point[:-1] & space[1:]).any())
+
+
 def _python_visibility(buffers: Sequence[bytes], rows: Sequence[Span],
                        fallbacks: List[str]) -> Visibility:
     """Rows of ``0.0`` / ``1.0`` (any whitespace between the tokens) are read from the bytes:
@@ -176,7 +193,7 @@ def _python_visibility(buffers: Sequence[bytes], rows: Sequence[Span],
     found with byte searches for ``1``. Whitespace next to a point (inside a token) sends the
     rows to the general decoder, which refuses it."""
     raw_rows = [buffer[start:close] for buffer, (start, close) in zip(buffers, rows)]
-    if any(space in row for row in raw_rows for space in _SPACE_AT_A_POINT):
+    if _space_at_a_point(b','.join(raw_rows)):
         return _general_visibility(buffers, rows, fallbacks)  # e.g. "0.\n0": not JSON
     contents = [row.translate(None, _WHITESPACE) for row in raw_rows]
     cells = np.frombuffer(b','.join([row for row in contents if row]) + b',', dtype=np.uint8)
