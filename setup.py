@@ -9,6 +9,9 @@ from setuptools import Extension, setup
 
 setup(ext_modules=[
     Extension('projects.HSDF_Lane.hsdf_lane_core.evaluation._json_number_rows',
-              sources=['projects/HSDF_Lane/hsdf_lane_core/evaluation/_json_number_rows.c'],
+              sources=['projects/HSDF_Lane/hsdf_lane_core/evaluation/_json_number_rows.c',
+                       'projects/HSDF_Lane/hsdf_lane_core/evaluation/json_array_locator.c'],
+              depends=['projects/HSDF_Lane/hsdf_lane_core/evaluation/json_number_parse.h',
+                       'projects/HSDF_Lane/hsdf_lane_core/evaluation/json_array_locator.h'],
               optional=True)
 ])
