@@ -1,13 +1,15 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Decode the ``visibility`` and ``xyz`` rows that :mod:`.openlane_gt_reader` located.
+"""Decode the ``visibility`` and ``xyz`` rows that :mod:`.openlane_gt_reader` located, and
+choose the number decoder of this process (also used by the GT locator and for predictions).
 
-Two decoders give the same arrays bit for bit (``tests/.../test_openlane_gt_numbers.py``):
+Two decoders give the same arrays bit for bit (``tests/test_evaluation/test_functional/``
+``test_json_number_rows.py`` and ``test_openlane_gt_reader.py``, which runs with both):
 
 * **compiled** (``_json_number_rows.c``, built by ``pip install -e .`` when a C compiler is
   there): reads the numbers straight from the file's bytes into float64 arrays, no Python
   object per number. Every visibility number is read; of every ``xyz`` row the numbers up to
-  the lane's last visible point. A token converts to the double that ``float()`` gives
-  (exact fast path, else CPython's own conversion).
+  the lane's last visible point. A token converts to the float64 that ``json.loads`` + NumPy
+  give (an exact fast path, else CPython's own conversion).
 * **python** (always there): visibility rows written ``0.0`` / ``1.0`` are checked and read
   straight from the bytes, other rows decoded by ``msgspec`` (a counted fallback); of every
   ``xyz`` row a prefix guessed from the mean token width is decoded by ``orjson`` (a short
@@ -16,8 +18,7 @@ Two decoders give the same arrays bit for bit (``tests/.../test_openlane_gt_numb
 The compiled one is used when it is importable, unless the environment variable
 ``HSDF_LANE_GT_DECODER=python`` (read at import) asks for the other (to compare them, or to
 rule the compiled code out); ``docs/evaluation.md``, "The compiled number decoder", has the
-measurements.
-Both check that every ``xyz`` row has as many numbers as the visibility row (the numbers
+measurements. Both check that every ``xyz`` row has as many numbers as the visibility row (the numbers
 after the last visible point are counted by their commas, not decoded) and count the
 ``gt_visibility_not_binary`` fallback for visibility rows that are not all 0 / 1 (the Python
 decoder also for 0 / 1 written otherwise than ``0.0`` / ``1.0``, e.g. ``1``).
