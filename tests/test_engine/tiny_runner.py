@@ -75,6 +75,11 @@ def main():
             json.dump(dict(weight=model.linear.weight.flatten().tolist(),
                            world_size=int(os.environ['WORLD_SIZE']),
                            wrapper=type(runner.model).__name__), f)
+    # Both ranks leave together and close gloo before the interpreter exits: a rank that
+    # exits while the other still uses the group can die with "terminate called without an
+    # active exception" (SIGABRT; about 1 run in 12 here before this).
+    torch.distributed.barrier()
+    torch.distributed.destroy_process_group()
 
 
 if __name__ == '__main__':
