@@ -70,6 +70,11 @@ def check_rigid(matrix, name: str) -> np.ndarray:
     return matrix
 
 
+def _cam_to_ground_rotation(extrinsic: np.ndarray) -> np.ndarray:
+    """``inv(R_vg) @ R_E @ R_vg @ R_gc`` of a checked (4, 4) OpenLane extrinsic: (3, 3)."""
+    return _R_VG_INV @ extrinsic[:3, :3] @ R_VG @ R_GC
+
+
 def openlane_opencv_cam_to_ground(extrinsic) -> np.ndarray:
     """E': OpenCV camera -> ground frame, from an OpenLane ``extrinsic`` (Waymo cam -> vehicle).
 
@@ -84,7 +89,7 @@ def openlane_opencv_cam_to_ground(extrinsic) -> np.ndarray:
     """
     extrinsic = check_rigid(extrinsic, 'extrinsic')
     cam_to_ground = np.eye(4)
-    cam_to_ground[:3, :3] = _R_VG_INV @ extrinsic[:3, :3] @ R_VG @ R_GC
+    cam_to_ground[:3, :3] = _cam_to_ground_rotation(extrinsic)
     cam_to_ground[2, 3] = extrinsic[2, 3]
     return cam_to_ground
 
@@ -130,9 +135,8 @@ def openlane_lane_to_ground_unchecked(xyz: np.ndarray, extrinsic: np.ndarray) ->
     Returns:
         np.ndarray: (n, 3) float64 points in the ground frame.
     """
-    rotation = _R_VG_INV @ extrinsic[:3, :3] @ R_VG @ R_GC  # as in openlane_opencv_cam_to_ground
-    height = np.array([[0.0], [0.0], [extrinsic[2, 3]]])
-    return (rotation @ (_WAYMO_TO_OPENCV_CAM @ xyz) + height).T
+    height = np.array([[0.0], [0.0], [extrinsic[2, 3]]])  # E' translation (see above)
+    return (_cam_to_ground_rotation(extrinsic) @ (_WAYMO_TO_OPENCV_CAM @ xyz) + height).T
 
 
 def ground_to_openlane_lane(points, extrinsic) -> np.ndarray:

@@ -18,8 +18,9 @@ Two decoders give the same arrays bit for bit (``tests/test_evaluation/test_func
 The compiled one is used when it is importable, unless the environment variable
 ``HSDF_LANE_GT_DECODER=python`` (read at import) asks for the other (to compare them, or to
 rule the compiled code out); ``docs/evaluation.md``, "The compiled number decoder", has the
-measurements. Both check that every ``xyz`` row has as many numbers as the visibility row (the numbers
-after the last visible point are counted by their commas, not decoded) and count the
+measurements. Both check that every ``xyz`` row has as many numbers as the visibility row
+(the numbers after the last visible point are counted by their commas, not decoded) and
+count the
 ``gt_visibility_not_binary`` fallback for visibility rows that are not all 0 / 1 (the Python
 decoder also for 0 / 1 written otherwise than ``0.0`` / ``1.0``, e.g. ``1``).
 """
@@ -51,7 +52,8 @@ DECODER_ENV = 'HSDF_LANE_GT_DECODER'
 _ROW_DECODER = msgspec.json.Decoder(List[float])
 _DIGIT_ONE = ord('1')
 _TEMPLATES = [np.zeros(0, dtype=np.uint8)] * 2
-_WHITESPACE = b' \t\n\r'
+#: JSON's whitespace bytes.
+WHITESPACE = b' \t\n\r'
 _POINT, _SPACE = ord('.'), ord(' ')
 
 
@@ -196,7 +198,7 @@ def _python_visibility(buffers: Sequence[bytes], rows: Sequence[Span],
     raw_rows = [buffer[start:close] for buffer, (start, close) in zip(buffers, rows)]
     if _space_at_a_point(b','.join(raw_rows)):
         return _general_visibility(buffers, rows, fallbacks)  # e.g. "0.\n0": not JSON
-    contents = [row.translate(None, _WHITESPACE) for row in raw_rows]
+    contents = [row.translate(None, WHITESPACE) for row in raw_rows]
     cells = np.frombuffer(b','.join([row for row in contents if row]) + b',', dtype=np.uint8)
     if cells.shape[0] % 4 or any((len(row) + 1) % 4 for row in contents if row):
         return _general_visibility(buffers, rows, fallbacks)
@@ -258,7 +260,7 @@ def _row_length(buffer: bytes, start: int, close: int) -> int:
     """Numbers in a row body, counted as its commas + 1 (0 for an empty body): the numbers
     after the decoded prefix are counted, not decoded (as the compiled decoder does)."""
     commas = buffer.count(b',', start, close)
-    if commas == 0 and not buffer[start:close].strip(_WHITESPACE):
+    if commas == 0 and not buffer[start:close].strip(WHITESPACE):
         return 0
     return commas + 1
 

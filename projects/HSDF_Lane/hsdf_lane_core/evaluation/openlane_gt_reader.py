@@ -42,13 +42,12 @@ from ..camera_frames import rigid_problem
 from ..openlane_annotation import (VALID_CATEGORY_IDS, OpenLaneAnnotation, decode_openlane_json,
                                    intrinsic_problem, validate_openlane_annotation)
 from .fast_path import record_fallback
+from .openlane_gt_numbers import WHITESPACE, decode_lanes
 from .openlane_gt_numbers import RowsRejected as _Rejected
-from .openlane_gt_numbers import decode_lanes
 from .openlane_gt_scan import ScanDeclined, Span, locate_arrays, placeholder_index
 
 _Row3 = Tuple[float, float, float]
 _Row4 = Tuple[float, float, float, float]
-_WHITESPACE = b' \t\n\r'
 
 
 class _ScannedLane(msgspec.Struct):
@@ -149,7 +148,7 @@ def _raw_xyz_rows(raw: bytes) -> List[Span]:
         pos = raw.index(b']', start)
         spans.append((start, pos))
         pos += 1
-    if raw[pos:-1].strip(_WHITESPACE):
+    if raw[pos:-1].strip(WHITESPACE):
         raise _Rejected
     return spans
 

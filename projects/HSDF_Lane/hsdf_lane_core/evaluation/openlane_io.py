@@ -243,7 +243,7 @@ def _decode_pred_compiled(data: bytes) -> Optional[LaneGroups]:
     lanes = [_json_number_rows.decode_number_grid(lane.xyz, 3) for lane in frame.lane_lines]
     if any(lane is None or not lane for lane in lanes):  # another layout, or an empty lane
         return None
-    points = np.frombuffer(bytearray(b''.join(lanes))).reshape(-1, 3)  # writeable
+    points = np.frombuffer(bytearray().join(lanes)).reshape(-1, 3)  # one copy, writeable
     counts = np.array([len(lane) // 24 for lane in lanes], dtype=np.int64)
     return LaneGroups(frame.file_path, points, counts, np.ones(points.shape[0]),
                       np.array([lane.category for lane in frame.lane_lines], dtype=np.int64))
