@@ -4,7 +4,8 @@
 Usage:
     python tools/create_synthetic_openlane.py --out-dir data/synthetic_openlane \\
         --num-train 400 --num-val 100 --seed 0 [--image-size 960 640] [--workers 2] \\
-        [--frames-per-segment 5] [--style shifted] [--scene-config harder.json] \\
+        [--frames-per-segment 5] [--style shifted] [--train-style varied] \\
+        [--scene-config harder.json] \\
         [--set tight_curve_probability=0.8 weather_ranges.night.ambient=(0.02,0.06)]
     # only a style-shifted validation split, added to an existing root:
     python tools/create_synthetic_openlane.py --out-dir data/synthetic_openlane \\
@@ -15,7 +16,9 @@ The layout is OpenLane's (``images/``, ``lane3d_1000/``, ``lane3d_1000/test/1000
 ``lane3d_1000/test/validation.txt``) plus ``heightmap_<split>/``; ``--split-name`` writes the
 validation frames under another split name with its own list files
 (``lane3d_1000/test/<name>.txt``, ``lane3d_1000/test/<name>/1000_<case>.txt``). ``--style``
-starts from a named set of overrides (``default``, ``shifted``), ``--scene-config`` reads a
+starts from a named set of overrides (``default``, ``shifted``, ``widened``); ``--train-style``
+gives the training split another style or a mixture (``varied``: segments drawn from
+``default`` and ``widened`` in turn), ``--scene-config`` reads a
 JSON object of ``SyntheticSceneConfig`` fields over it, ``--set`` overrides single fields after
 that (dotted keys reach into dict fields); ``--show-config`` prints the resulting config and
 exits. See docs/data_preparation.md.
@@ -46,10 +49,16 @@ def parse_args(argv=None) -> argparse.Namespace:
                         default=None,
                         help='consecutive frames per drive (default: the scene config)')
     parser.add_argument('--style',
-                        choices=('default', 'shifted'),
+                        choices=('default', 'shifted', 'widened'),
                         default='default',
                         help='named scene style the other options apply to (shifted: the '
                         'demo\'s second validation split, docs/data_preparation.md)')
+    parser.add_argument('--train-style',
+                        default=None,
+                        help='style of the training split when it differs from --style: a '
+                        'style or a mixture whose styles draw the segments in turn (varied: '
+                        'default and widened, docs/data_preparation.md); --scene-config and '
+                        '--set apply to each')
     parser.add_argument('--split-name',
                         default='validation',
                         help='name of the validation split (another name needs --num-train 0 '
@@ -68,6 +77,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.out_dir is None and not args.show_config:
         parser.error('--out-dir is required')
+    if args.train_style is not None:
+        from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import (SCENE_STYLES,
+                                                                             STYLE_MIXTURES)
+        if args.train_style not in SCENE_STYLES and args.train_style not in STYLE_MIXTURES:
+            parser.error(f'--train-style {args.train_style}: expected one of '
+                         f'{sorted(SCENE_STYLES) + sorted(STYLE_MIXTURES)}')
     if args.split_name != 'validation' and args.num_train:
         parser.error(f'--split-name {args.split_name} writes only a validation split: use '
                      '--num-train 0')
@@ -76,10 +91,21 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def build_scene_config(args: argparse.Namespace):
     """Scene config: ``--style``, then ``--scene-config``, ``--frames-per-segment``, ``--set``."""
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import style_config
+    return apply_config_options(args, style_config(getattr(args, 'style', 'default')))
+
+
+def build_train_scene_configs(args: argparse.Namespace) -> list:
+    """The training split's configs: ``--train-style`` (a style or a mixture) with the same
+    options as :func:`build_scene_config`."""
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import style_mixture
+    return [apply_config_options(args, config) for config in style_mixture(args.train_style)]
+
+
+def apply_config_options(args: argparse.Namespace, config):
+    """``--scene-config``, ``--frames-per-segment`` and ``--set`` applied to ``config``."""
     from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.scene_config import (
         apply_overrides, config_from_overrides)
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import style_config
-    config = style_config(getattr(args, 'style', 'default'))
     if args.scene_config:
         with open(args.scene_config) as handle:
             overrides = json.load(handle)
@@ -98,6 +124,7 @@ def build_scene_config(args: argparse.Namespace):
 def main(argv=None) -> None:
     args = parse_args(argv)
     config = build_scene_config(args)
+    train_configs = build_train_scene_configs(args) if args.train_style else config
     if args.show_config:
         from dataclasses import asdict
         print(json.dumps(asdict(config), indent=1, default=str))
@@ -109,8 +136,9 @@ def main(argv=None) -> None:
                                 seed=args.seed,
                                 image_size=args.image_size,
                                 workers=args.workers,
-                                scene_config=config,
-                                val_split=args.split_name)
+                                scene_config=train_configs,
+                                val_split=args.split_name,
+                                val_scene_config=config)
 
 
 if __name__ == '__main__':

@@ -13,10 +13,14 @@ table and write ``<work_dir>/summary.json``.
 
 Usage:
     python tools/run_demo.py [--config CONFIG] [--work-dir DIR] [--data-root DIR]
-        [--time-budget 15m] [--no-shifted] [--cfg-options KEY=VALUE ...]
+        [--time-budget 15m | --schedule 5x171] [--train-style varied] [--no-shifted]
+        [--cfg-options KEY=VALUE ...]
 
 ``--data-root`` is where the set is generated and what every loader and metric reads;
-``--time-budget`` and the shifted split: docs/cpu_demo.md.
+``--train-style`` generates the training split in another style or style mixture (its own
+default data root, recorded in the root's ``synthetic_styles.json``);
+``--time-budget``, ``--schedule`` (a planned schedule replayed without calibrating) and the
+shifted split: docs/cpu_demo.md.
 """
 import argparse
 import copy
@@ -34,6 +38,8 @@ for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools')):
 DEFAULT_CONFIG = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 SHIFTED_SPLIT = 'validation_shifted'
 SHIFTED_IMAGE_SIZE = (720, 480)
+#: written into a generated set's root: the styles of its splits
+STYLE_RECORD = 'synthetic_styles.json'
 SUMMARY_KEYS = ('F1', 'recall', 'precision', 'category_accuracy', 'x_error_close',
                 'x_error_far', 'z_error_close', 'z_error_far')
 
@@ -46,11 +52,25 @@ def _duration(text: str) -> float:
         raise argparse.ArgumentTypeError(str(error)) from None
 
 
+def _epochs_by_iters(text: str) -> tuple:
+    epochs, _, iters = text.lower().partition('x')
+    if not (epochs.isdigit() and iters.isdigit() and int(epochs) > 0 and int(iters) > 0):
+        raise argparse.ArgumentTypeError(f'{text!r} is not EPOCHSxITERS such as 5x171')
+    return int(epochs), int(iters)
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--config', default=DEFAULT_CONFIG)
     parser.add_argument('--work-dir', default='work_dirs/demo_synthetic')
-    parser.add_argument('--data-root', default='data/synthetic_openlane')
+    parser.add_argument('--data-root', default=None,
+                        help='where the set is generated and read (default: '
+                        'data/synthetic_openlane, with --train-style S other than default '
+                        'data/synthetic_openlane_S)')
+    parser.add_argument('--train-style', default='default',
+                        help='scene style or mixture of the generated training split (varied: '
+                        'segments of the default and the widened style in turn, '
+                        'docs/cpu_demo.md); the validation splits keep theirs')
     parser.add_argument('--num-train', type=int, default=800)
     parser.add_argument('--num-val', type=int, default=100)
     parser.add_argument('--num-shifted', type=int, default=None,
@@ -68,39 +88,73 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help='wall-clock budget of this whole run (90s, 15m, 1h or seconds): '
                         'the schedule (epochs, iterations per epoch) is sized to it after a '
                         'short calibration; default: the config\'s schedule')
+    parser.add_argument('--schedule', type=_epochs_by_iters, metavar='EPOCHSxITERS',
+                        help='run this schedule as --time-budget would apply it (e.g. 5x171 '
+                        'from another run\'s summary.json), without calibrating: to compare '
+                        'two settings at the same schedule')
     parser.add_argument('--calibration-iters', type=int, default=5,
                         help='timed training iterations of the calibration (after 1 warm-up)')
     parser.add_argument('--cfg-options', nargs='+', metavar='KEY=VALUE',
                         help='override settings in the config')
     args = parser.parse_args(argv)
+    if args.schedule is not None and args.time_budget is not None:
+        parser.error('--schedule and --time-budget exclude each other')
     if args.calibration_iters < 1:
         parser.error('--calibration-iters must be >= 1')
     if args.num_shifted is None:
         args.num_shifted = args.num_val
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import SCENE_STYLES, STYLE_MIXTURES
+    if args.train_style not in SCENE_STYLES and args.train_style not in STYLE_MIXTURES:
+        parser.error(f'--train-style {args.train_style}: expected one of '
+                     f'{sorted(SCENE_STYLES) + sorted(STYLE_MIXTURES)}')
+    if args.data_root is None:
+        args.data_root = 'data/synthetic_openlane' + (
+            '' if args.train_style == 'default' else f'_{args.train_style}')
     return args
 
 
 def ensure_dataset(args: argparse.Namespace) -> None:
     """Generate the synthetic set unless both splits are already there, then the shifted
     validation split unless it is there (or ``--no-shifted``)."""
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (generate_synthetic_openlane,
+                                                                  style_config, style_mixture)
     marker = osp.join(args.data_root, 'lane3d_1000', 'validation')
     if osp.isdir(marker) and osp.isdir(osp.join(args.data_root, 'lane3d_1000', 'training')):
-        print(f'==> using the synthetic dataset in {args.data_root}')
+        check_train_style(args.data_root, args.train_style)
+        print(f'==> using the synthetic dataset in {args.data_root} (training style '
+              f'"{args.train_style}")')
     else:
-        print(f'==> generating the synthetic dataset into {args.data_root}')
+        print(f'==> generating the synthetic dataset into {args.data_root} (training style '
+              f'"{args.train_style}")')
         generate_synthetic_openlane(args.data_root, args.num_train, args.num_val, seed=args.seed,
-                                    image_size=tuple(args.image_size), workers=args.workers)
+                                    image_size=tuple(args.image_size), workers=args.workers,
+                                    scene_config=style_mixture(args.train_style),
+                                    val_scene_config=style_config('default'))
+        with open(osp.join(args.data_root, STYLE_RECORD), 'w') as handle:
+            json.dump(dict(training=args.train_style, validation='default'), handle)
     if args.no_shifted:
         return
     if osp.isfile(shifted_list(args.data_root)):
         print(f'==> using the {SHIFTED_SPLIT} split in {args.data_root}')
         return
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import style_config
     print(f'==> generating the {SHIFTED_SPLIT} split (style "shifted") into {args.data_root}')
     generate_synthetic_openlane(args.data_root, 0, args.num_shifted, seed=args.seed,
                                 image_size=tuple(args.shifted_image_size), workers=args.workers,
                                 scene_config=style_config('shifted'), val_split=SHIFTED_SPLIT)
+
+
+def check_train_style(data_root: str, train_style: str) -> None:
+    """Refuse an existing set whose training split has another style than ``--train-style``
+    (its :data:`STYLE_RECORD`; a set without one was made with the default style)."""
+    path = osp.join(data_root, STYLE_RECORD)
+    found = 'default'
+    if osp.isfile(path):
+        with open(path) as handle:
+            found = json.load(handle).get('training', 'default')
+    if found != train_style:
+        raise SystemExit(f'run_demo.py: {data_root} holds a training split of style "{found}" '
+                         f'({path if osp.isfile(path) else "no " + STYLE_RECORD}), not '
+                         f'--train-style {train_style}: choose another --data-root')
 
 
 def shifted_list(data_root: str) -> str:
@@ -186,6 +240,30 @@ def size_schedule(cfg, args, run_start: float, options: dict) -> dict:
                 elapsed_before_training=elapsed)
 
 
+def apply_fixed_schedule(cfg, epochs_by_iters: tuple, options: dict) -> None:
+    """Apply ``--schedule``: the epochs and iterations per epoch (frames spread over the
+    training set) and the scaled warm-up, as a budget's plan would be applied."""
+    from mmdet3d.registry import DATASETS
+
+    from demo_budget import BudgetSchedule, scaled_warmup
+    from demo_calibration import apply_schedule, warmup_scheduler
+    epochs, iters = epochs_by_iters
+    train_frames = len(DATASETS.build(copy.deepcopy(cfg.train_dataloader.dataset)))
+    batch = int(cfg.train_dataloader.batch_size)
+    if iters * batch > train_frames:
+        raise SystemExit(f'run_demo.py: --schedule {epochs}x{iters}: {iters} iterations of '
+                         f'batch {batch} need more than the {train_frames} training frames')
+    warmup = warmup_scheduler(cfg)
+    schedule = BudgetSchedule(
+        max_epochs=epochs, iters_per_epoch=iters, frames_per_epoch=iters * batch,
+        total_iters=epochs * iters,
+        warmup_iters=scaled_warmup(epochs * iters, int(warmup.get('end', 0)) if warmup else 0),
+        validations=epochs // int(cfg.train_cfg.get('val_interval', 1)),
+        predicted_iteration_seconds=0.0, predicted_train_seconds=0.0, predicted_seconds=0.0,
+        available_seconds=0.0)
+    apply_schedule(cfg, schedule, train_frames, options)
+
+
 def count_lines(path: str) -> int:
     with open(path) as handle:
         return sum(1 for line in handle if line.strip())
@@ -208,6 +286,8 @@ def main(argv=None) -> None:
     budget = None
     if args.time_budget is not None:
         budget = size_schedule(cfg, args, run_start, parse_cfg_options(args.cfg_options) or {})
+    elif args.schedule is not None:
+        apply_fixed_schedule(cfg, args.schedule, parse_cfg_options(args.cfg_options) or {})
     runner = Runner.from_cfg(cfg)
     timing = RunTimingHook()
     runner.register_hook(timing)
@@ -224,9 +304,13 @@ def main(argv=None) -> None:
         splits[SHIFTED_SPLIT] = split_summary(runner.test_loop.run(),
                                               runner.test_dataloader.dataset)
     summary = dict(splits['validation'])
+    schedule = schedule_summary(cfg, runner, timing, validations, budget, args.time_budget,
+                                train_seconds)
+    if args.schedule is not None:
+        schedule['source'] = 'schedule'
     summary.update(splits=splits,
-                   schedule=schedule_summary(cfg, runner, timing, validations, budget,
-                                             args.time_budget, train_seconds),
+                   schedule=schedule,
+                   train_style=args.train_style,
                    train_seconds=train_seconds,
                    total_seconds=time.perf_counter() - run_start,
                    checkpoint=checkpoint,

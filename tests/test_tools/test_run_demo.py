@@ -38,6 +38,52 @@ def test_time_budget_argument(capsys):
     assert 'is not a duration such as 90s, 15m, 1h' in capsys.readouterr().err
 
 
+def test_train_style_argument_and_data_root(capsys, tmp_path):
+    assert run_demo.parse_args([]).data_root == 'data/synthetic_openlane'
+    assert run_demo.parse_args([]).train_style == 'default'
+    varied = run_demo.parse_args(['--train-style', 'varied'])
+    assert varied.data_root == 'data/synthetic_openlane_varied'
+    assert run_demo.parse_args(['--train-style', 'varied', '--data-root', 'x']).data_root == 'x'
+    with pytest.raises(SystemExit):
+        run_demo.parse_args(['--train-style', 'mixed'])
+    assert '--train-style mixed: expected one of' in capsys.readouterr().err
+    run_demo.check_train_style(str(tmp_path), 'default')  # no record: a default set
+    with pytest.raises(SystemExit, match='of style "default" .*no synthetic_styles.json.*'
+                       '--train-style varied: choose another --data-root'):
+        run_demo.check_train_style(str(tmp_path), 'varied')
+    (tmp_path / run_demo.STYLE_RECORD).write_text('{"training": "varied"}')
+    run_demo.check_train_style(str(tmp_path), 'varied')
+    with pytest.raises(SystemExit, match='of style "varied"'):
+        run_demo.check_train_style(str(tmp_path), 'default')
+
+
+def test_fixed_schedule_is_applied_as_a_plan_would_be(capsys, tmp_path):
+    assert run_demo.parse_args(['--schedule', '5x171']).schedule == (5, 171)
+    for bad in ('5', '5x', 'x171', '0x10', '5x-1', 'fivex171'):
+        with pytest.raises(SystemExit):
+            run_demo.parse_args(['--schedule', bad])
+        assert 'is not EPOCHSxITERS such as 5x171' in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        run_demo.parse_args(['--schedule', '5x171', '--time-budget', '15m'])
+    assert '--schedule and --time-budget exclude each other' in capsys.readouterr().err
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (SyntheticSceneConfig,
+                                                                 generate_synthetic_openlane)
+    generate_synthetic_openlane(str(tmp_path), 20, 0, image_size=(96, 64), progress=False,
+                                scene_config=SyntheticSceneConfig(frames_per_segment=4))
+    def load():
+        return common.load_config(argparse.Namespace(config=DEMO, launcher='none', local_rank=0,
+                                                    cfg_options=None, work_dir=None,
+                                                    data_root=str(tmp_path)))
+
+    cfg = load()
+    run_demo.apply_fixed_schedule(cfg, (3, 4), {})  # 16 of the 20 frames per epoch, batch 4
+    assert cfg.train_cfg.max_epochs == 3 and cfg.param_scheduler[1]['T_max'] == 3
+    assert cfg.param_scheduler[0]['end'] == 1  # the config's 100, at most a tenth of 12
+    assert len(cfg.train_dataloader.dataset.indices) == 16
+    with pytest.raises(SystemExit, match='6 iterations of batch 4 need more than the 20'):
+        run_demo.apply_fixed_schedule(load(), (1, 6), {})
+
+
 def _schedule(**kwargs):
     values = dict(max_epochs=3, iters_per_epoch=150, frames_per_epoch=600, total_iters=450,
                   warmup_iters=45, validations=3, predicted_iteration_seconds=0.0,
@@ -155,3 +201,6 @@ def test_budgeted_run_on_a_tiny_set_reports_both_splits(tmp_path):
     assert 'sized to --time-budget 75 s' in proc.stdout
     assert 'validation_shifted' in proc.stdout
     assert (data_root / 'lane3d_1000' / 'test' / 'validation_shifted.txt').is_file()
+    assert summary['train_style'] == 'default'
+    assert json.loads((data_root / run_demo.STYLE_RECORD).read_text()) == dict(
+        training='default', validation='default')

@@ -9,13 +9,13 @@ from .road_model import RoadModel, RoadProfile
 from .scenarios import SCENARIO_NAMES, ScenarioThresholds, scenario_flags
 from .scene_config import SyntheticSceneConfig, apply_overrides, config_from_overrides
 from .scene_sampler import SegmentScene, sample_segment, split_code
-from .styles import SCENE_STYLES, style_config
+from .styles import SCENE_STYLES, STYLE_MIXTURES, style_config, style_mixture
 
 __all__ = [
     'FrameGeometry', 'FrameLane', 'LaneLayout', 'LaneLineSpec', 'RoadModel', 'RoadProfile',
-    'SCENARIO_NAMES', 'SCENE_STYLES', 'ScenarioThresholds', 'SegmentScene', 'SyntheticFrame',
+    'SCENARIO_NAMES', 'SCENE_STYLES', 'STYLE_MIXTURES', 'ScenarioThresholds', 'SegmentScene', 'SyntheticFrame',
     'SyntheticSceneConfig', 'apply_overrides', 'compute_height_map', 'config_from_overrides',
     'frame_geometry', 'frame_lanes',
     'generate_synthetic_openlane', 'openlane_json', 'render_frame', 'sample_segment',
-    'scenario_flags', 'split_code', 'style_config', 'write_frame'
+    'scenario_flags', 'split_code', 'style_config', 'style_mixture', 'write_frame'
 ]

@@ -25,7 +25,7 @@ import os
 import os.path as osp
 import time
 from dataclasses import dataclass
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import cv2
 import numpy as np
@@ -43,6 +43,8 @@ from .scene_sampler import SegmentScene, sample_segment, split_code
 from .shading import shade_frame
 
 SPLITS = ('training', 'validation')
+#: one scene config, or a mixture of them (segment i drawn with config i mod n)
+SceneConfigs = Union[SyntheticSceneConfig, Sequence[SyntheticSceneConfig]]
 JPEG_QUALITY = 90
 
 
@@ -145,8 +147,9 @@ def write_frame(frame: SyntheticFrame, out_dir: str) -> None:
 
 def _segment_task(task: Tuple) -> List[Tuple[str, Dict[str, bool]]]:
     """Worker: build one segment and write the given frames; returns (file_path, flags)."""
-    seed, split, segment, frames, config, image_size, out_dir, bev_grid, thresholds = task
-    scene = sample_segment(seed, split, segment, config, image_size)
+    (seed, split, seed_split, segment, frames, config, image_size, out_dir, bev_grid,
+     thresholds) = task
+    scene = sample_segment(seed, split, segment, config, image_size, seed_split=seed_split)
     results = []
     for frame_index in frames:
         frame = render_frame(scene, frame_index, bev_grid, thresholds)
@@ -169,6 +172,22 @@ def plan_tasks(num_frames: int, frames_per_segment: int) -> List[Tuple[int, List
     for segment, start in enumerate(range(0, num_frames, frames_per_segment)):
         tasks.append((segment, list(range(min(frames_per_segment, num_frames - start)))))
     return tasks
+
+
+def _config_mixture(configs: Optional[SceneConfigs], name: str) -> List[SyntheticSceneConfig]:
+    """The configs of a split's segments (one, or a mixture drawn in turn)."""
+    if configs is None:
+        return [SyntheticSceneConfig()]
+    if isinstance(configs, SyntheticSceneConfig):
+        return [configs]
+    configs = list(configs)
+    if not configs or not all(isinstance(c, SyntheticSceneConfig) for c in configs):
+        raise TypeError(f'{name} must be a SyntheticSceneConfig or a non-empty sequence of them')
+    lengths = sorted({c.frames_per_segment for c in configs})
+    if len(lengths) > 1:
+        raise ValueError(f'{name}: the configs of a mixture must have the same '
+                         f'frames_per_segment, got {lengths}')
+    return configs
 
 
 def _check_arguments(num_train: int, num_val: int, image_size: Sequence[int],
@@ -220,7 +239,9 @@ def generate_synthetic_openlane(out_dir: str,
                                 bev_grid: Optional[Mapping] = None,
                                 thresholds: Optional[ScenarioThresholds] = None,
                                 progress: bool = True,
-                                val_split: str = 'validation') -> dict:
+                                val_split: str = 'validation',
+                                val_scene_config: Optional[SceneConfigs] = None,
+                                val_seed_split: Optional[str] = None) -> dict:
     """Generate a synthetic OpenLane-format dataset with height maps.
 
     Args:
@@ -231,13 +252,23 @@ def generate_synthetic_openlane(out_dir: str,
         image_size (Sequence[int]): (width, height). Defaults to (960, 640).
         workers (int): worker processes; 0 renders in this process. Defaults to 0. The output
             does not depend on it.
-        scene_config (SyntheticSceneConfig, optional): scene ranges; defaults when None.
+        scene_config (SyntheticSceneConfig | Sequence[SyntheticSceneConfig], optional): scene
+            ranges; defaults when None. A sequence is a mixture: segment ``i`` of a split is
+            drawn with config ``i % len(sequence)`` (every config must have the same
+            ``frames_per_segment``).
         bev_grid (dict, optional): BEV grid of the height maps; the paper grid when None.
         thresholds (ScenarioThresholds, optional): scenario thresholds.
         progress (bool): show progress (a bar on a terminal, log lines otherwise).
             Defaults to True.
         val_split (str): name of the validation split (module docstring). Defaults to
             ``'validation'``.
+        val_scene_config (SyntheticSceneConfig | Sequence[SyntheticSceneConfig], optional):
+            the validation split's scene ranges when they differ from the training split's
+            (e.g. a training set of mixed styles beside the default validation split);
+            ``scene_config`` when None.
+        val_seed_split (str, optional): draw the validation split's segments from the seeds of
+            this split name (``sample_segment(seed_split=...)``), e.g. ``'validation'`` for a
+            split of the validation drives with other ranges; its own seeds when None.
 
     Returns:
         dict: ``frames`` per split, ``scenarios`` (name -> count of validation frames),
@@ -247,11 +278,18 @@ def generate_synthetic_openlane(out_dir: str,
     split_code(val_split)  # a valid split name
     if val_split == SPLITS[0]:
         raise ValueError(f'val_split must not be "{SPLITS[0]}"')
-    config = scene_config or SyntheticSceneConfig()
+    train_configs = _config_mixture(scene_config, 'scene_config')
+    val_configs = (train_configs if val_scene_config is None else
+                   _config_mixture(val_scene_config, 'val_scene_config'))
     tasks = []
-    for split, count in zip((SPLITS[0], val_split), (num_train, num_val)):
-        for segment, frames in plan_tasks(count, config.frames_per_segment):
-            tasks.append((seed, split, segment, frames, config, image_size, out_dir,
+    if val_seed_split is not None:
+        split_code(val_seed_split)
+    for split, seed_split, count, configs in zip((SPLITS[0], val_split), (None, val_seed_split),
+                                                 (num_train, num_val),
+                                                 (train_configs, val_configs)):
+        for segment, frames in plan_tasks(count, configs[0].frames_per_segment):
+            tasks.append((seed, split, seed_split, segment, frames,
+                          configs[segment % len(configs)], image_size, out_dir,
                           None if bev_grid is None else dict(bev_grid), thresholds))
     total = num_train + num_val
     os.makedirs(out_dir, exist_ok=True)

@@ -248,7 +248,8 @@ def sample_segment(seed: int,
                    index: int,
                    cfg: SyntheticSceneConfig,
                    image_size: Tuple[int, int],
-                   weather: Optional[str] = None) -> SegmentScene:
+                   weather: Optional[str] = None,
+                   seed_split: Optional[str] = None) -> SegmentScene:
     """Draw one segment: name and time, road and layout, camera, map pose, weather, drive.
 
     Args:
@@ -258,11 +259,17 @@ def sample_segment(seed: int,
         cfg (SyntheticSceneConfig): ranges and probabilities.
         image_size (tuple[int, int]): (width, height) of the rendered images.
         weather (str, optional): force a weather kind (tests); drawn when None.
+        seed_split (str, optional): draw from the seeds of this split name instead of
+            ``split``'s (the files still go to ``split``): with the same config the segment is
+            the other split's, with other ranges it is that drive with those ranges, as far as
+            the draws line up (the generator draws road, camera, map pose, weather, drive and
+            materials in that order).
 
     Returns:
         SegmentScene: the segment.
     """
-    code = split_code(split)
+    split_code(split)  # a valid name for the files
+    code = split_code(seed_split or split)
     width, height = (int(v) for v in image_size)
     if width < 64 or height < 64:
         raise ValueError(f'image_size must be at least 64 x 64, got {image_size}')

@@ -1,0 +1,184 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""What of the shifted style a checkpoint fails on: the validation drives, one factor changed.
+
+The ``shifted`` scene style changes five groups of the generator's ranges at once
+(``styles.py:SHIFTED_FACTORS``: road surface, cross-section, lighting, camera, grades) and the
+image size. This tool generates, into the data root and unless they are there, one split per
+group: the **validation split's own drives** (drawn from its seeds, ``val_seed_split``) with
+only that group's ranges changed, at the validation image size; ``image_size``, the same
+drives in the default style at the shifted split's image size; and ``all``, the same drives in
+the whole shifted style at the validation image size. Because the scenes are the validation
+split's as far as the generator's draws line up, each row differs from the ``validation`` row
+by its factor, not by other roads. The checkpoint is then evaluated on the validation split and
+on each factor split through the config's test loop, as the main job evaluates
+``validation_shifted``: OpenLane F1 and x/z errors, height MAE against flat ground, and the
+slope of predicted on GT height per forward range. docs/cpu_demo.md, "What the shifted split
+changes".
+
+Example:
+    python tools/analysis_tools/style_factors.py \\
+        configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py \\
+        work_dirs/demo_synthetic/epoch_5.pth --out work_dirs/demo_synthetic/factors.json
+"""
+import argparse
+import copy
+import json
+import os.path as osp
+import sys
+
+TOOLS_DIR = osp.dirname(osp.dirname(osp.abspath(__file__)))
+if TOOLS_DIR not in sys.path:  # lane_tool_common and run_demo live in tools/
+    sys.path.insert(0, TOOLS_DIR)
+
+from lane_tool_common import add_common_args, load_config  # noqa: E402
+
+#: the rows beside one per factor group: the validation split itself, the image size alone,
+#: the whole shifted style
+VALIDATION, IMAGE_SIZE, ALL = 'validation', 'image_size', 'all'
+SPLIT_PREFIX = 'factor_'
+RECORD = 'factor_splits.json'  # in the data root: how each factor split was made
+RANGE_BINS = (3.0, 20.0, 40.0, 60.0, 80.0, 103.0)
+COLUMNS = (('F1', 'F1', '{:.3f}'), ('recall', 'recall', '{:.3f}'),
+           ('precision', 'precision', '{:.3f}'), ('x close', 'x_error_close', '{:.3f}'),
+           ('x far', 'x_error_far', '{:.3f}'), ('z close', 'z_error_close', '{:.3f}'),
+           ('z far', 'z_error_far', '{:.3f}'), ('MAE', 'height_mae', '{:.3f}'),
+           ('flat', 'flat_ground_height_mae', '{:.3f}'), ('MAE/flat', 'height_to_flat_ratio',
+                                                          '{:.2f}'))
+
+
+def factor_overrides() -> dict:
+    """name -> the scene-config overrides of its split (None: the validation split as it is),
+    in the printed order."""
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import (SCENE_STYLES,
+                                                                        SHIFTED_FACTORS)
+    splits = {VALIDATION: None}
+    splits.update(SHIFTED_FACTORS)
+    splits[IMAGE_SIZE] = {}
+    splits[ALL] = SCENE_STYLES['shifted']
+    return splits
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    names = list(factor_overrides())
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('config', help='config file')
+    parser.add_argument('checkpoint', help='checkpoint file')
+    parser.add_argument('--factors', nargs='+', choices=names, default=names,
+                        help='splits to evaluate (default: all of them)')
+    parser.add_argument('--num-frames', type=int, default=100,
+                        help='frames per factor split: those of the first validation drives '
+                        '(the demo\'s validation split has 100)')
+    parser.add_argument('--image-size', type=int, nargs=2, default=(480, 320),
+                        metavar=('W', 'H'), help='image size of the factor splits (the '
+                        'validation split\'s)')
+    parser.add_argument('--shifted-image-size', type=int, nargs=2, default=(720, 480),
+                        metavar=('W', 'H'), help='image size of the image_size split (the '
+                        'shifted split\'s)')
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--workers', type=int, default=2, help='generator processes')
+    parser.add_argument('--out', metavar='FILE.json', help='also write the figures as JSON')
+    add_common_args(parser)
+    args = parser.parse_args(argv)
+    if args.num_frames < 1:
+        parser.error('--num-frames must be >= 1')
+    return args
+
+
+def ensure_split(data_root: str, name: str, overrides: dict, args: argparse.Namespace) -> str:
+    """Generate the split of factor ``name`` unless the data root holds it, made the same way
+    (its entry in :data:`RECORD`; another one is refused). Returns the split's name."""
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (SyntheticSceneConfig,
+                                                                  apply_overrides,
+                                                                  generate_synthetic_openlane)
+    split = SPLIT_PREFIX + name
+    size = args.shifted_image_size if name == IMAGE_SIZE else args.image_size
+    made = dict(frames=args.num_frames, image_size=list(size), seed=args.seed,
+                seed_split=VALIDATION)
+    record_path = osp.join(data_root, RECORD)
+    record = {}
+    if osp.isfile(record_path):
+        with open(record_path) as handle:
+            record = json.load(handle)
+    listed = osp.join(data_root, 'lane3d_1000', 'test', f'{split}.txt')
+    if osp.isfile(listed) and split in record:
+        if record[split] != made:
+            raise SystemExit(f'style_factors.py: {split} in {data_root} was made with '
+                             f'{record[split]} ({record_path}), not {made}: remove it or '
+                             'pass the same --num-frames/--image-size/--seed')
+        print(f'==> using {split} in {data_root}')
+        return split
+    print(f'==> generating {split} ({args.num_frames} frames) into {data_root}')
+    generate_synthetic_openlane(data_root, 0, args.num_frames, seed=args.seed,
+                                image_size=tuple(size), workers=args.workers,
+                                scene_config=apply_overrides(SyntheticSceneConfig(), overrides),
+                                val_split=split, val_seed_split=VALIDATION, progress=False)
+    record[split] = made
+    with open(record_path, 'w') as handle:
+        json.dump(record, handle, indent=1)
+    return split
+
+
+def evaluate_split(args: argparse.Namespace, split: str) -> dict:
+    """The main job's summary figures of the checkpoint on ``split``, plus per-range slopes."""
+    from mmengine.runner import Runner
+    from run_demo import point_test_at_split, split_summary
+    cfg = load_config(args)
+    cfg.load_from = args.checkpoint
+    if split == VALIDATION:
+        cfg.test_dataloader = copy.deepcopy(cfg.val_dataloader)
+        cfg.test_evaluator = copy.deepcopy(cfg.val_evaluator)
+    else:
+        point_test_at_split(cfg, split)
+    evaluators = [metric for metric in copy.deepcopy(cfg.test_evaluator)
+                  if metric.get('type') != 'HeightMapMetric']
+    evaluators.append(dict(type='HeightMapMetric', bev_grid=dict(cfg.model.bev_grid),
+                           range_bins=list(RANGE_BINS), prefix='height_map'))
+    cfg.test_evaluator = evaluators
+    visualization = cfg.get('default_hooks', {}).get('visualization')
+    if visualization is not None:
+        visualization['draw'] = False
+    runner = Runner.from_cfg(cfg)
+    metrics = runner.test()
+    summary = split_summary(metrics, runner.test_dataloader.dataset)
+    summary['slopes'] = {
+        f'{a:g}-{b:g}': metrics[f'height_map/range_{a:g}-{b:g}/slope']
+        for a, b in zip(RANGE_BINS[:-1], RANGE_BINS[1:])}
+    return summary
+
+
+def format_table(results: dict) -> str:
+    """One row per split: the :data:`COLUMNS` and the per-range slopes."""
+    bins = list(next(iter(results.values()))['slopes'])
+    header = f'{"split":<15}' + ''.join(f'{h:>10}' for h, _, _ in COLUMNS)
+    header += '  slopes ' + ' / '.join(bins) + ' m'
+    lines = [header]
+    for name, row in results.items():
+        cells = ''.join(f'{fmt.format(row[key]):>10}' for _, key, fmt in COLUMNS)
+        slopes = ' / '.join(f'{row["slopes"][b]:.2f}' for b in bins)
+        lines.append(f'{name:<15}{cells}  {slopes}')
+    return '\n'.join(lines)
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    cfg = load_config(args)
+    data_root = cfg.val_dataloader.dataset.get('data_root') or cfg.get('data_root', '')
+    overrides = factor_overrides()
+    splits = {name: VALIDATION if overrides[name] is None else
+              ensure_split(data_root, name, overrides[name], args) for name in args.factors}
+    results = {name: evaluate_split(args, split) for name, split in splits.items()}
+    print(f'Checkpoint {args.checkpoint} on the validation split and its factor splits in '
+          f'{data_root} ({args.num_frames} frames each; {args.image_size[0]} x '
+          f'{args.image_size[1]}, image_size {args.shifted_image_size[0]} x '
+          f'{args.shifted_image_size[1]}):')
+    print(format_table(results))
+    if args.out:
+        with open(args.out, 'w') as handle:
+            json.dump(dict(config=args.config, checkpoint=args.checkpoint, data_root=data_root,
+                           splits={name: dict(split=splits[name], **results[name])
+                                   for name in results}), handle, indent=2)
+        print(f'wrote {args.out}')
+
+
+if __name__ == '__main__':
+    main()
