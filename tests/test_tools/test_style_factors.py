@@ -22,8 +22,9 @@ DEMO = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 
 def test_factor_splits_take_the_shifted_style_apart():
     splits = tool.factor_overrides()
-    assert list(splits) == ['validation', 'surface', 'cross_section', 'lighting', 'camera',
-                            'grades', 'image_size', 'all']
+    assert list(splits) == list(tool.ROWS) == [
+        'validation', 'surface', 'cross_section', 'lighting', 'camera', 'grades', 'image_size',
+        'all']
     assert splits['validation'] is None and splits['image_size'] == {}
     assert splits['all'] == SCENE_STYLES['shifted']
     keys = [key for factor in SHIFTED_FACTORS.values() for key in factor]

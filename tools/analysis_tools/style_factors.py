@@ -36,6 +36,9 @@ from lane_tool_common import add_common_args, load_config  # noqa: E402
 #: the whole shifted style
 VALIDATION, IMAGE_SIZE, ALL = 'validation', 'image_size', 'all'
 SPLIT_PREFIX = 'factor_'
+#: the printed rows (``factor_overrides`` in this order; named here so that ``--help`` needs
+#: no import of the generator)
+ROWS = (VALIDATION, 'surface', 'cross_section', 'lighting', 'camera', 'grades', IMAGE_SIZE, ALL)
 RECORD = 'factor_splits.json'  # in the data root: how each factor split was made
 RANGE_BINS = (3.0, 20.0, 40.0, 60.0, 80.0, 103.0)
 COLUMNS = (('F1', 'F1', '{:.3f}'), ('recall', 'recall', '{:.3f}'),
@@ -59,11 +62,10 @@ def factor_overrides() -> dict:
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    names = list(factor_overrides())
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('config', help='config file')
     parser.add_argument('checkpoint', help='checkpoint file')
-    parser.add_argument('--factors', nargs='+', choices=names, default=names,
+    parser.add_argument('--factors', nargs='+', choices=ROWS, default=list(ROWS),
                         help='splits to evaluate (default: all of them)')
     parser.add_argument('--num-frames', type=int, default=100,
                         help='frames per factor split: those of the first validation drives '
