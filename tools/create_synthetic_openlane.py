@@ -78,11 +78,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     if args.out_dir is None and not args.show_config:
         parser.error('--out-dir is required')
     if args.train_style is not None:
-        from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import (SCENE_STYLES,
-                                                                             STYLE_MIXTURES)
-        if args.train_style not in SCENE_STYLES and args.train_style not in STYLE_MIXTURES:
-            parser.error(f'--train-style {args.train_style}: expected one of '
-                         f'{sorted(SCENE_STYLES) + sorted(STYLE_MIXTURES)}')
+        from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import style_mixture
+        try:
+            style_mixture(args.train_style)
+        except ValueError as error:
+            parser.error(f'--train-style: {error}')
     if args.split_name != 'validation' and args.num_train:
         parser.error(f'--split-name {args.split_name} writes only a validation split: use '
                      '--num-train 0')
@@ -129,7 +129,8 @@ def main(argv=None) -> None:
         from dataclasses import asdict
         print(json.dumps(asdict(config), indent=1, default=str))
         return
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (generate_synthetic_openlane,
+                                                                  record_styles)
     generate_synthetic_openlane(args.out_dir,
                                 args.num_train,
                                 args.num_val,
@@ -139,6 +140,10 @@ def main(argv=None) -> None:
                                 scene_config=train_configs,
                                 val_split=args.split_name,
                                 val_scene_config=config)
+    styles = {'training': args.train_style or args.style} if args.num_train else {}
+    if args.num_val:
+        styles[args.split_name] = args.style
+    record_styles(args.out_dir, styles)
 
 
 if __name__ == '__main__':

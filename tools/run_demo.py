@@ -38,8 +38,6 @@ for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools')):
 DEFAULT_CONFIG = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 SHIFTED_SPLIT = 'validation_shifted'
 SHIFTED_IMAGE_SIZE = (720, 480)
-#: written into a generated set's root: the styles of its splits
-STYLE_RECORD = 'synthetic_styles.json'
 SUMMARY_KEYS = ('F1', 'recall', 'precision', 'category_accuracy', 'x_error_close',
                 'x_error_far', 'z_error_close', 'z_error_far')
 
@@ -103,10 +101,11 @@ def parse_args(argv=None) -> argparse.Namespace:
         parser.error('--calibration-iters must be >= 1')
     if args.num_shifted is None:
         args.num_shifted = args.num_val
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import SCENE_STYLES, STYLE_MIXTURES
-    if args.train_style not in SCENE_STYLES and args.train_style not in STYLE_MIXTURES:
-        parser.error(f'--train-style {args.train_style}: expected one of '
-                     f'{sorted(SCENE_STYLES) + sorted(STYLE_MIXTURES)}')
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import style_mixture
+    try:
+        style_mixture(args.train_style)
+    except ValueError as error:
+        parser.error(f'--train-style: {error}')
     if args.data_root is None:
         args.data_root = 'data/synthetic_openlane' + (
             '' if args.train_style == 'default' else f'_{args.train_style}')
@@ -117,7 +116,8 @@ def ensure_dataset(args: argparse.Namespace) -> None:
     """Generate the synthetic set unless both splits are already there, then the shifted
     validation split unless it is there (or ``--no-shifted``)."""
     from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (generate_synthetic_openlane,
-                                                                  style_config, style_mixture)
+                                                                  record_styles, style_config,
+                                                                  style_mixture)
     marker = osp.join(args.data_root, 'lane3d_1000', 'validation')
     if osp.isdir(marker) and osp.isdir(osp.join(args.data_root, 'lane3d_1000', 'training')):
         check_train_style(args.data_root, args.train_style)
@@ -130,8 +130,7 @@ def ensure_dataset(args: argparse.Namespace) -> None:
                                     image_size=tuple(args.image_size), workers=args.workers,
                                     scene_config=style_mixture(args.train_style),
                                     val_scene_config=style_config('default'))
-        with open(osp.join(args.data_root, STYLE_RECORD), 'w') as handle:
-            json.dump(dict(training=args.train_style, validation='default'), handle)
+        record_styles(args.data_root, dict(training=args.train_style, validation='default'))
     if args.no_shifted:
         return
     if osp.isfile(shifted_list(args.data_root)):
@@ -141,20 +140,22 @@ def ensure_dataset(args: argparse.Namespace) -> None:
     generate_synthetic_openlane(args.data_root, 0, args.num_shifted, seed=args.seed,
                                 image_size=tuple(args.shifted_image_size), workers=args.workers,
                                 scene_config=style_config('shifted'), val_split=SHIFTED_SPLIT)
+    record_styles(args.data_root, {SHIFTED_SPLIT: 'shifted'})
 
 
 def check_train_style(data_root: str, train_style: str) -> None:
     """Refuse an existing set whose training split has another style than ``--train-style``
-    (its :data:`STYLE_RECORD`; a set without one was made with the default style)."""
-    path = osp.join(data_root, STYLE_RECORD)
-    found = 'default'
-    if osp.isfile(path):
-        with open(path) as handle:
-            found = json.load(handle).get('training', 'default')
+    (its style record, ``styles.py:STYLE_RECORD``; a set without one was made with the
+    default style)."""
+    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import (STYLE_RECORD,
+                                                                        recorded_styles)
+    record = recorded_styles(data_root)
+    found = record.get('training', 'default')
     if found != train_style:
+        where = STYLE_RECORD if record else f'no {STYLE_RECORD}'
         raise SystemExit(f'run_demo.py: {data_root} holds a training split of style "{found}" '
-                         f'({path if osp.isfile(path) else "no " + STYLE_RECORD}), not '
-                         f'--train-style {train_style}: choose another --data-root')
+                         f'({where}), not --train-style {train_style}: choose another '
+                         '--data-root')
 
 
 def shifted_list(data_root: str) -> str:

@@ -46,12 +46,12 @@ def test_train_style_argument_and_data_root(capsys, tmp_path):
     assert run_demo.parse_args(['--train-style', 'varied', '--data-root', 'x']).data_root == 'x'
     with pytest.raises(SystemExit):
         run_demo.parse_args(['--train-style', 'mixed'])
-    assert '--train-style mixed: expected one of' in capsys.readouterr().err
+    assert "--train-style: unknown scene style or mixture 'mixed'" in capsys.readouterr().err
     run_demo.check_train_style(str(tmp_path), 'default')  # no record: a default set
-    with pytest.raises(SystemExit, match='of style "default" .*no synthetic_styles.json.*'
+    with pytest.raises(SystemExit, match='of style "default" .no synthetic_styles.json., not '
                        '--train-style varied: choose another --data-root'):
         run_demo.check_train_style(str(tmp_path), 'varied')
-    (tmp_path / run_demo.STYLE_RECORD).write_text('{"training": "varied"}')
+    (tmp_path / 'synthetic_styles.json').write_text('{"training": "varied"}')
     run_demo.check_train_style(str(tmp_path), 'varied')
     with pytest.raises(SystemExit, match='of style "varied"'):
         run_demo.check_train_style(str(tmp_path), 'default')
@@ -202,5 +202,5 @@ def test_budgeted_run_on_a_tiny_set_reports_both_splits(tmp_path):
     assert 'validation_shifted' in proc.stdout
     assert (data_root / 'lane3d_1000' / 'test' / 'validation_shifted.txt').is_file()
     assert summary['train_style'] == 'default'
-    assert json.loads((data_root / run_demo.STYLE_RECORD).read_text()) == dict(
-        training='default', validation='default')
+    assert json.loads((data_root / 'synthetic_styles.json').read_text()) == dict(
+        training='default', validation='default', validation_shifted='shifted')

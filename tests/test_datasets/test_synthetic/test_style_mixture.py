@@ -10,7 +10,8 @@ import pytest
 
 from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (STYLE_MIXTURES, SyntheticSceneConfig,
                                                              generate_synthetic_openlane,
-                                                             style_config, style_mixture)
+                                                             recorded_styles, style_config,
+                                                             style_mixture)
 from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import SAMPLER_GRADE_LIMIT
 
 sys.path.insert(0, osp.dirname(osp.abspath(__file__)))
@@ -86,7 +87,8 @@ def test_mixture_arguments_are_checked(tmp_path):
 
 def test_cli_train_style(tmp_path):
     refused = _tool('--out-dir', str(tmp_path), '--num-train', '1', '--train-style', 'mixed')
-    assert refused.returncode == 2 and '--train-style mixed: expected one of' in refused.stderr
+    assert refused.returncode == 2
+    assert "--train-style: unknown scene style or mixture 'mixed'" in refused.stderr
     made = _tool('--out-dir', str(tmp_path / 'cli'), '--num-train', '2', '--num-val', '1',
                  '--train-style', 'varied', '--frames-per-segment', '1', '--image-size', '96',
                  '64')
@@ -97,6 +99,14 @@ def test_cli_train_style(tmp_path):
                                 scene_config=style_mixture('varied', one), val_scene_config=one)
     for folder in ('lane3d_1000', 'images', 'heightmap_training'):
         assert _files(str(tmp_path / 'cli'), folder) == _files(api, folder), folder
+    assert recorded_styles(str(tmp_path / 'cli')) == dict(training='varied', validation='default')
+    shifted = _tool('--out-dir', str(tmp_path / 'cli'), '--num-val', '1', '--style', 'shifted',
+                    '--split-name', 'extra', '--frames-per-segment', '1', '--image-size', '96',
+                    '64')
+    assert shifted.returncode == 0, shifted.stderr[-2000:]
+    assert recorded_styles(str(tmp_path / 'cli')) == dict(training='varied', validation='default',
+                                                          extra='shifted')
+    assert recorded_styles(str(tmp_path)) == {}  # no set, no record
 
 
 def test_val_seed_split_redraws_the_validation_drives(tmp_path):

@@ -9,7 +9,8 @@ from .road_model import RoadModel, RoadProfile
 from .scenarios import SCENARIO_NAMES, ScenarioThresholds, scenario_flags
 from .scene_config import SyntheticSceneConfig, apply_overrides, config_from_overrides
 from .scene_sampler import SegmentScene, sample_segment, split_code
-from .styles import SCENE_STYLES, STYLE_MIXTURES, style_config, style_mixture
+from .styles import (SCENE_STYLES, STYLE_MIXTURES, record_styles, recorded_styles, style_config,
+                     style_mixture)
 
 __all__ = [
     'FrameGeometry', 'FrameLane', 'LaneLayout', 'LaneLineSpec', 'RoadModel', 'RoadProfile',
@@ -17,5 +18,6 @@ __all__ = [
     'SyntheticSceneConfig', 'apply_overrides', 'compute_height_map', 'config_from_overrides',
     'frame_geometry', 'frame_lanes',
     'generate_synthetic_openlane', 'openlane_json', 'render_frame', 'sample_segment',
-    'scenario_flags', 'split_code', 'style_config', 'style_mixture', 'write_frame'
+    'record_styles', 'recorded_styles', 'scenario_flags', 'split_code', 'style_config',
+    'style_mixture', 'write_frame'
 ]

@@ -22,7 +22,9 @@ grade is the road's slope in the map frame; the ego car itself drives on a grade
 camera sees is the difference of two grades, and steep enough sags and crests leave the wedge
 even with every grade within the limit.
 """
+import json
 import math
+import os.path as osp
 from typing import Any, Dict, List, Optional, Tuple
 
 from .scene_config import SyntheticSceneConfig, apply_overrides
@@ -150,6 +152,29 @@ def style_mixture(name: str,
         raise ValueError(f'unknown scene style or mixture {name!r}; expected one of '
                          f'{sorted(SCENE_STYLES) + sorted(STYLE_MIXTURES)}')
     return [style_config(name, base)]
+
+
+#: in a generated set's root: split name -> the style or mixture it was generated with
+STYLE_RECORD = 'synthetic_styles.json'
+
+
+def record_styles(root: str, styles: Dict[str, str]) -> None:
+    """Add ``split -> style`` entries to the root's :data:`STYLE_RECORD` (the named style or
+    mixture a split was generated with, before any ``--set`` or ``--scene-config``)."""
+    record = recorded_styles(root)
+    record.update(styles)
+    with open(osp.join(root, STYLE_RECORD), 'w') as handle:
+        json.dump(record, handle, indent=1, sort_keys=True)
+
+
+def recorded_styles(root: str) -> Dict[str, str]:
+    """The root's :data:`STYLE_RECORD` (empty when the set has none: made before it existed,
+    i.e. with the default style unless its maker says otherwise)."""
+    path = osp.join(root, STYLE_RECORD)
+    if not osp.isfile(path):
+        return {}
+    with open(path) as handle:
+        return json.load(handle)
 
 
 def style_config(style: str, base: Optional[SyntheticSceneConfig] = None) -> SyntheticSceneConfig:
