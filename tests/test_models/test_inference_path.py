@@ -17,6 +17,8 @@ import torch.nn.functional as F
 from mmcv.ops.multi_scale_deform_attn import multi_scale_deformable_attn_pytorch
 from mmengine.registry import init_default_scope
 
+from projects.HSDF_Lane.hsdf_lane.models.detectors.fast_inference import (
+    fast_autocast, fast_inference_context, fast_mode_description)
 from projects.HSDF_Lane.hsdf_lane.models.heads.lane_head_blocks import LaneResidualBlock
 from projects.HSDF_Lane.hsdf_lane.models.layers import height_guided_transformer_layer
 from projects.HSDF_Lane.hsdf_lane.models.layers.deformable_attention_inference import (
@@ -180,13 +182,46 @@ def test_predict_uses_the_exact_path_and_training_graph_on_request(built, monkey
         assert diff <= RELATIVE_TOLERANCE * height.abs().max()
 
 
-def test_fast_option_moves_outputs_only_slightly(built):
+def test_fast_option_on_cpu_is_float32(built):
+    """On every CPU the fast option only changes the memory format: float32 arithmetic."""
     model, images, samples = built
     with torch.no_grad():
         exact = model.forward_inference(images, samples)
         fast = model.forward_inference(images, samples, fast=True)
     errors = relative_errors(exact, fast)
     print('fast vs exact, relative max |diff|:', {k: f'{v:.2e}' for k, v in errors.items()})
+    assert max(errors.values()) <= RELATIVE_TOLERANCE, errors
+    for key in OUTPUT_KEYS:
+        assert fast[key].dtype == torch.float32, key
+
+
+@pytest.mark.filterwarnings('ignore:CUDA is not available')
+def test_fast_context_branches():
+    """Each device's branch, chosen by the device of the images (forced, not detected)."""
+    images = torch.zeros(1, 3, 4, 6)
+    with fast_inference_context(images) as fed:
+        assert fed.is_contiguous(memory_format=torch.channels_last)
+        assert not torch.is_autocast_enabled('cpu')
+    with fast_inference_context(images, enabled=False) as fed:
+        assert fed is images
+    cuda = fast_autocast(torch.device('cuda'))
+    assert isinstance(cuda, torch.autocast)
+    assert (cuda.device, cuda.fast_dtype) == ('cuda', torch.float16)
+    assert not isinstance(fast_autocast(torch.device('cpu')), torch.autocast)
+    assert 'float32' in fast_mode_description(torch.device('cpu'))
+    assert 'float16' in fast_mode_description(torch.device('cuda'))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason='needs CUDA (the float16 branch)')
+def test_fast_option_on_cuda_moves_outputs_only_slightly(built):
+    model, images, samples = built
+    model = copy.deepcopy(model).cuda()
+    images = images.cuda()
+    with torch.no_grad():
+        exact = model.forward_inference(images, samples)
+        fast = model.forward_inference(images, samples, fast=True)
+    errors = relative_errors(exact, fast)
+    print('fast (CUDA) vs exact, relative max |diff|:', {k: f'{v:.2e}' for k, v in errors.items()})
     assert max(errors.values()) <= 1e-2, errors
 
 

@@ -207,7 +207,7 @@ class HSDFLane(BaseModel):
         cache = getattr(self.view_transform, 'camera_cache', None)
         if cache is not None:
             cache.enabled = self._inference_options()['camera_cache']
-        with fast_inference_context(self, inputs, enabled=fast) as images:
+        with fast_inference_context(inputs, enabled=fast) as images:
             outputs, geometry, heatmap, _ = self._run_stages(images, intrinsic, ground2cam,
                                                              inference=True)
         outputs['height'] = geometry['height']
