@@ -6,7 +6,12 @@ values, see the README there), and the 18 geometry buffers are computed here fro
 model's definitions (OpenLane grid: rows at x_fwd = 103 - (i + 0.5) / 2, columns at
 x_right = (j + 0.5) / 2 - 12, +-5 deg wedge, 1.5 m steps from z_min clamped to z_max), in float32
 like the official code, independently of the package's own geometry.
+
+It also holds what the parity tests share: the converter tool as a module, a config's model
+without the ImageNet download, and our forward with its outputs in the official names and
+layouts (see ``test_official_parity.py`` for the correspondence).
 """
+import importlib.util
 import json
 import math
 import zlib
@@ -138,3 +143,79 @@ def fixture_cameras(inputs: dict) -> Tuple[Tensor, Tensor]:
     ground2cam = (Waymo camera -> OpenCV camera) @ road2cam."""
     return inputs['intrinsic'][0].float(), (CAMERAW2CAMERA.double()
                                             @ inputs['road2cam'][0].double()).float()
+
+
+def load_converter():
+    """The converter tool as a module."""
+    path = REPO_ROOT / 'tools' / 'model_converters' / 'convert_official_hsdf_lane.py'
+    spec = importlib.util.spec_from_file_location('convert_official_hsdf_lane', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def build_config_model(config: str):
+    """The model of a config (path relative to the repository), no pretrained backbone."""
+    from mmengine.config import Config
+    from mmengine.registry import init_default_scope
+
+    import projects.HSDF_Lane.hsdf_lane  # noqa: F401
+    from projects.HSDF_Lane.hsdf_lane.registry import MODELS
+    cfg = Config.fromfile(str(REPO_ROOT / config))
+    cfg.model.backbone.init_cfg = None
+    init_default_scope('mmdet3d')
+    return MODELS.build(cfg.model)
+
+
+def run_ours(model, image: Tensor, intrinsic: Tensor, ground2cam: Tensor):
+    """Our outputs (official names and layouts) and stage probes for one camera.
+
+    Args:
+        model: an :class:`HSDFLane` in eval mode.
+        image (Tensor): (1, 3, 600, 800) network input.
+        intrinsic (Tensor): (3, 3) K of the network input.
+        ground2cam (Tensor): (4, 4) ground -> OpenCV camera.
+
+    Returns:
+        tuple[dict, dict]: outputs under the official names (plus ``sample_mask``) and the
+        stage probes under the fixture's names.
+    """
+    from projects.HSDF_Lane.hsdf_lane.structures.lane_data_sample import LaneDataSample
+    sample = LaneDataSample(metainfo=dict(intrinsic=intrinsic.numpy(),
+                                          ground2cam=ground2cam.numpy()))
+    captured = {}
+    level_module = model.neck if model.neck is not None else model.backbone
+    hooks = [level_module.register_forward_hook(
+        lambda _m, _i, out: captured.__setitem__('feature', out[model.hsdf_feature_level]))]
+    hooks.append(model.view_transform.renderer.feature_smooth.register_forward_hook(
+        lambda _m, _i, out: captured.__setitem__('bev_smooth_residual', out.clone())))
+    for index, layer in enumerate(model.transformer.layers):
+        hooks.append(layer.register_forward_hook(
+            lambda _m, _i, out, index=index: captured.__setitem__(f'layer{index}', out)))
+    with torch.no_grad():
+        out = model._forward(image, [sample], with_aux=True)
+        geometry = out['view_transform']
+        feat = captured['feature']
+        ref = model.transformer.reference_points(out['height'], intrinsic[None], ground2cam[None],
+                                                 model.input_size, tuple(feat.shape[-2:]))
+        p_geo = model.lspe(torch.zeros_like(out['heatmap']), out['height'])
+    for hook in hooks:
+        hook.remove()
+    mask = geometry['sample_mask']
+    hsdf_hwk = geometry['hsdf'].permute(0, 2, 3, 1)[:, mask.permute(1, 2, 0)]
+    num_rows, num_cols = model.transformer.grid.shape
+    ours = dict(seg=out['seg'], emb=out['embedding'], offset=out['offset'],
+                heightmap=out['height'][:, 0], seg2d=out['seg_2d'], emb2d=out['embedding_2d'],
+                lane_heatmap=out['heatmap'], sdf_all=geometry['hsdf'], z_all=geometry['z'][None],
+                sample_mask=mask)
+    probes = {
+        'backbone': feat, 'fpn_first_output': feat,
+        'hsdf_mlp_valid_slots': hsdf_hwk[..., None],
+        'bev_smooth_residual': captured['bev_smooth_residual'],
+        'heatmap_head_output': out['heatmap'],
+        'geo_pos_encoding': p_geo.transpose(1, 2).reshape(1, -1, num_rows, num_cols),
+        'reference_points': ref,
+    }
+    probes.update({f'encoder_layer_{i}_output': captured[f'layer{i}']
+                   for i in range(len(model.transformer.layers))})
+    return ours, probes

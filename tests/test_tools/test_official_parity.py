@@ -24,87 +24,25 @@ z up, origin on the ground below the camera):
 * probe ``geo_pos_encoding`` (1, C, H, W) -> LSPE p_geo (1, H * W, C) transposed;
 * probes ``encoder_layer_j_output`` (1, H * W, C) -> the outputs of ``transformer.layers[j]``.
 """
-import importlib.util
-
 import numpy as np
 import pytest
 import torch
-from mmengine.config import Config
-from mmengine.registry import init_default_scope
 from mmengine.runner import load_checkpoint
 from mmcv.ops.multi_scale_deform_attn import multi_scale_deformable_attn_pytorch
-from official_model_fixture import (REPO_ROOT, fixture_cameras, fixture_image,
-                                    load_fixture, official_training_checkpoint,
-                                    rebuild_official_state_dict)
+from official_model_fixture import (build_config_model, fixture_cameras, fixture_image,
+                                    load_converter, load_fixture, official_training_checkpoint,
+                                    rebuild_official_state_dict, run_ours)
 
 from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import OFFICIAL_CONFIGS
-from projects.HSDF_Lane.hsdf_lane.registry import MODELS
-from projects.HSDF_Lane.hsdf_lane.structures.lane_data_sample import LaneDataSample
 
 TOLERANCE = 1e-4
 OUTPUTS = ('seg', 'emb', 'offset', 'heightmap', 'seg2d', 'emb2d', 'lane_heatmap', 'sdf_all',
            'z_all')
 
 
-def load_converter():
-    """The converter tool as a module."""
-    path = REPO_ROOT / 'tools' / 'model_converters' / 'convert_official_hsdf_lane.py'
-    spec = importlib.util.spec_from_file_location('convert_official_hsdf_lane', path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def build_official_model(arch: str):
-    """The model of the ``*_official`` config (no pretrained backbone)."""
-    import projects.HSDF_Lane.hsdf_lane  # noqa: F401
-    cfg = Config.fromfile(str(REPO_ROOT / OFFICIAL_CONFIGS[arch]))
-    cfg.model.backbone.init_cfg = None
-    init_default_scope('mmdet3d')
-    return MODELS.build(cfg.model)
-
-
-def run_ours(model, fixture):
-    """Our outputs (official names and layouts) and stage probes on the fixture input."""
-    intrinsic, ground2cam = fixture_cameras(fixture['inputs'])
-    sample = LaneDataSample(metainfo=dict(intrinsic=intrinsic.numpy(),
-                                          ground2cam=ground2cam.numpy()))
-    captured = {}
-    level_module = model.neck if model.neck is not None else model.backbone
-    hooks = [level_module.register_forward_hook(
-        lambda _m, _i, out: captured.__setitem__('feature', out[model.hsdf_feature_level]))]
-    hooks.append(model.view_transform.renderer.feature_smooth.register_forward_hook(
-        lambda _m, _i, out: captured.__setitem__('bev_smooth_residual', out.clone())))
-    for index, layer in enumerate(model.transformer.layers):
-        hooks.append(layer.register_forward_hook(
-            lambda _m, _i, out, index=index: captured.__setitem__(f'layer{index}', out)))
-    with torch.no_grad():
-        out = model._forward(fixture_image(), [sample], with_aux=True)
-        geometry = out['view_transform']
-        feat = captured['feature']
-        ref = model.transformer.reference_points(out['height'], intrinsic[None], ground2cam[None],
-                                                 model.input_size, tuple(feat.shape[-2:]))
-        p_geo = model.lspe(torch.zeros_like(out['heatmap']), out['height'])
-    for hook in hooks:
-        hook.remove()
-    mask = geometry['sample_mask']
-    hsdf_hwk = geometry['hsdf'].permute(0, 2, 3, 1)[:, mask.permute(1, 2, 0)]
-    num_rows, num_cols = model.transformer.grid.shape
-    ours = dict(seg=out['seg'], emb=out['embedding'], offset=out['offset'],
-                heightmap=out['height'][:, 0], seg2d=out['seg_2d'], emb2d=out['embedding_2d'],
-                lane_heatmap=out['heatmap'], sdf_all=geometry['hsdf'], z_all=geometry['z'][None],
-                sample_mask=mask)
-    probes = {
-        'backbone': feat, 'fpn_first_output': feat,
-        'hsdf_mlp_valid_slots': hsdf_hwk[..., None],
-        'bev_smooth_residual': captured['bev_smooth_residual'],
-        'heatmap_head_output': out['heatmap'],
-        'geo_pos_encoding': p_geo.transpose(1, 2).reshape(1, -1, num_rows, num_cols),
-        'reference_points': ref,
-    }
-    probes.update({f'encoder_layer_{i}_output': captured[f'layer{i}']
-                   for i in range(len(model.transformer.layers))})
-    return ours, probes
+    """The model of the architecture's ``*_official`` config (no pretrained backbone)."""
+    return build_config_model(OFFICIAL_CONFIGS[arch])
 
 
 @pytest.fixture(scope='module', params=['base', 'fpn'])
@@ -126,7 +64,8 @@ def parity(request, tmp_path_factory):
     model = build_official_model(arch)
     load_checkpoint(model, str(dst), map_location='cpu', strict=True)
     model.eval()
-    ours, probes = run_ours(model, fixture)
+    intrinsic, ground2cam = fixture_cameras(fixture['inputs'])
+    ours, probes = run_ours(model, fixture_image(), intrinsic, ground2cam)
     return dict(arch=arch, fixture=fixture, ours=ours, probes=probes, result=result)
 
 

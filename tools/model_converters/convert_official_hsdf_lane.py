@@ -2,12 +2,19 @@
 """Convert an official HSDF-Lane checkpoint into an mmengine checkpoint of this project.
 
 Examples:
-    python tools/model_converters/convert_official_hsdf_lane.py best.pth hsdf-lane_r50.pth
+    python tools/model_converters/convert_official_hsdf_lane.py hsdflane.pth hsdf-lane_r50.pth
     python tools/model_converters/convert_official_hsdf_lane.py fpn_best.pth out.pth --arch fpn
+    python tools/model_converters/convert_official_hsdf_lane.py hsdflane_apollo_standard.pth \
+        hsdf-lane_r50_apollo-standard_official.pth
 
 The architecture is detected from the keys unless ``--arch`` is given. The target model is built
-from the architecture's ``*_official`` config (``--config`` to use another one that keeps the
-official switches), every official key is renamed to ours and checked against the model's
+from the ``*_official`` config of the released file's name (``hsdflane_apollo_standard.pth``,
+``hsdflane_apollo_illus_chg.pth``: the Apollo-Sim configs), else of the architecture (OpenLane);
+``--config`` names another one that keeps the official switches. Every layout the authors'
+loader reads is accepted (``model_state`` / ``state_dict`` / bare, ``module.`` and ``model.``
+prefixes, loss buffers dropped); an mmengine checkpoint is recognised before it is unpickled
+and refused with what to do instead. Every official key is renamed to ours and checked against
+the model's
 state dict, the 18 official geometry buffers are compared with the config's geometry and
 dropped, and the loss buffer and the optimizer/scheduler entries are dropped and reported. The
 output holds ``state_dict`` and ``meta`` (source file, architecture, converter version) and loads
@@ -19,8 +26,11 @@ answers at once.
 import argparse
 import hashlib
 import os.path as osp
+import pickletools
 import sys
 import time
+import zipfile
+from typing import Optional, Set
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 if REPO_ROOT not in sys.path:
@@ -35,8 +45,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('dst', help='output mmengine checkpoint')
     parser.add_argument('--arch', help='official architecture, base or fpn (default: detect '
                         'from the keys)')
-    parser.add_argument('--config', help='target config (default: the architecture\'s '
-                        '*_official config); it must keep the official switches')
+    parser.add_argument('--config', help='target config (default: the *_official config of '
+                        'the released file\'s name, else the architecture\'s OpenLane one); it '
+                        'must keep the official switches')
     parser.add_argument('--trust-checkpoint', action='store_true',
                         help='load the source with weights_only=False if it holds more than '
                         'tensors and plain containers (executes code stored in the file: only '
@@ -50,11 +61,46 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
+def pickled_strings(path: str) -> Optional[Set[str]]:
+    """Every string constant of a torch zip checkpoint's pickle, read without unpickling.
+
+    Returns None for a file that is not a torch zip checkpoint (the legacy format).
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            name = next((item for item in archive.namelist()
+                         if item.count('/') == 1 and item.endswith('/data.pkl')), None)
+            data = archive.read(name) if name else None
+    except (zipfile.BadZipFile, OSError):
+        return None
+    if data is None:
+        return None
+    strings = set()
+    try:
+        for opcode, argument, _ in pickletools.genops(data):
+            if isinstance(argument, str) and 'UNICODE' in opcode.name:
+                strings.add(argument)
+    except ValueError:  # truncated or not a pickle: torch.load gives the error
+        return None
+    return strings
+
+
 def load_source(path: str, trust: bool) -> dict:
-    """``torch.load`` on the CPU, tensors and plain containers only unless ``trust``."""
+    """``torch.load`` on the CPU, tensors and plain containers only unless ``trust``.
+
+    An mmengine checkpoint ("state_dict" and "meta" at the top, no "model_state") is refused
+    before it is unpickled: weights_only cannot read the training state mmengine saves.
+    """
     import torch
+
+    from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (
+        OfficialCheckpointError, mmengine_checkpoint_message)
     if not osp.isfile(path):
         raise FileNotFoundError(f'official checkpoint not found: {path}')
+    strings = pickled_strings(path)
+    if strings and {'state_dict', 'meta'} <= strings and 'model_state' not in strings:
+        raise OfficialCheckpointError(mmengine_checkpoint_message(
+            path, converted=any('convert_official_hsdf_lane' in text for text in strings)))
     try:
         return torch.load(path, map_location='cpu', weights_only=not trust)
     except Exception as error:  # the unpickler's error types vary across torch versions
@@ -62,6 +108,16 @@ def load_source(path: str, trust: bool) -> dict:
             raise
         raise RuntimeError(f'{path}: cannot be read with weights_only=True ({error}); pass '
                            f'--trust-checkpoint if you trust the file') from error
+
+
+def default_config(src: str, arch: str) -> str:
+    """The ``*_official`` config of a released file's name, else of the architecture."""
+    from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (
+        OFFICIAL_CONFIGS, RELEASED_FILES)
+    released = RELEASED_FILES.get(osp.basename(src))
+    if released is not None and released[0] == arch:
+        return osp.join(REPO_ROOT, released[1])
+    return osp.join(REPO_ROOT, OFFICIAL_CONFIGS[arch])
 
 
 def build_target(config_path: str):
@@ -98,8 +154,8 @@ def convert(src: str, dst: str, arch: str = None, config: str = None,
     from mmengine.runner.checkpoint import save_checkpoint
 
     from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (
-        CONVERTER_VERSION, OFFICIAL_CONFIGS, OfficialCheckpointError,
-        convert_official_state_dict, detect_official_arch, split_official_checkpoint)
+        CONVERTER_VERSION, OfficialCheckpointError, convert_official_state_dict,
+        detect_official_arch, split_official_checkpoint)
     from projects.HSDF_Lane.hsdf_lane.models.utils.official_geometry import (
         compare_geometry_buffers, official_geometry_buffers)
     timings, start = {}, time.perf_counter()
@@ -110,7 +166,7 @@ def convert(src: str, dst: str, arch: str = None, config: str = None,
         raise OfficialCheckpointError(f'{src}: --arch {arch} given, but the keys are those of '
                                       f'the official {detected!r} model')
     timings['load'] = time.perf_counter() - start
-    config = config or osp.join(REPO_ROOT, OFFICIAL_CONFIGS[detected])
+    config = config or default_config(src, detected)
     _, model = build_target(config)
     timings['build_model'] = time.perf_counter() - start - timings['load']
     mapped_at = time.perf_counter()
@@ -151,6 +207,11 @@ def report(result: dict, dst: str) -> None:
     if stats['geometry_missing']:
         lines.append(f'  geometry buffers absent (not compared): {stats["geometry_missing"]}')
     lines += [f'  dropped:                 {entry}' for entry in result['dropped']]
+    from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (
+        OFFICIAL_CONFIGS, RELEASED_FILES)
+    if meta['source'] not in RELEASED_FILES and meta['config'] == OFFICIAL_CONFIGS['base']:
+        lines.append('  (the Apollo-Sim files have this layout too: their configs are '
+                     'configs/hsdf_lane/hsdf-lane_r50_8xb4-100e_apollo-*_official.py, --config)')
     timings = result['timings']
     lines += [
         f'wrote {dst}: {result["converted_keys"]} keys for {meta["config"]}',

@@ -4,11 +4,16 @@
 An official training checkpoint (see ``docs/official_checkpoints.md``) is a dict with
 ``model_state`` (the model-plus-loss wrapper's state dict: every model key prefixed ``model.``
 plus the loss buffer ``bce.pos_weight``), ``optimizer_state``, ``epoch``, ``scheduler`` and
-``wandb_run_id``. :func:`convert_official_state_dict` renames every model key to ours with an
-ordered rule table per architecture (``'base'``: ResNet-50 C4, ``'fpn'``: ResNet-50 + FPN),
-checks every shape against the target model, and refuses to return anything unless the result
-covers the target exactly (no missing and no unexpected key). The official geometry buffers are
-returned separately, to be compared with ours (``official_geometry.py``) and dropped.
+``wandb_run_id``. :func:`split_official_checkpoint` accepts every layout the authors' own
+loader does: ``model_state``, ``state_dict`` (holding official keys) or a bare state dict; the
+``module.`` and ``model.`` prefixes; loss-module buffers (keys starting with ``_gauss_kernel``,
+``bce.`` or ``loss.``, dropped); and the older layout of the implicit field's coordinate
+embedding (``coord_embed`` with a BatchNorm, renamed as the authors' loader renames it).
+:func:`convert_official_state_dict` renames every model key to ours with an ordered rule table
+per architecture (``'base'``: ResNet-50 C4, ``'fpn'``: ResNet-50 + FPN), checks every shape
+against the target model, and refuses to return anything unless the result covers the target
+exactly (no missing and no unexpected key). The official geometry buffers are returned
+separately, to be compared with ours (``official_geometry.py``) and dropped.
 
 :func:`check_official_weights_fit` is the load-time guard of :class:`HSDFLane`: a paper-default
 model cannot hold official-layout weights by construction (learned row/column p_geo tables, a
@@ -23,10 +28,20 @@ from torch import Tensor, nn
 #: Version of the key map; written into the converted checkpoint's ``meta``.
 CONVERTER_VERSION = '1.0'
 ARCHS = ('base', 'fpn')
-#: Configs that hold the official layout, per architecture.
+#: Configs that hold the official layout, per architecture (the OpenLane ones).
 OFFICIAL_CONFIGS = {
     'base': 'configs/hsdf_lane/hsdf-lane_r50_8xb4-24e_openlane-1000_official.py',
     'fpn': 'configs/hsdf_lane/hsdf-lane_r50-fpn_8xb4-24e_openlane-1000_official.py',
+}
+#: The authors' released files: (architecture, the ``*_official`` config they were trained
+#: with). Both Apollo-Sim files have the base layout, like ``hsdflane.pth``.
+RELEASED_FILES = {
+    'hsdflane.pth': ('base', OFFICIAL_CONFIGS['base']),
+    'hsdflane_fpn.pth': ('fpn', OFFICIAL_CONFIGS['fpn']),
+    'hsdflane_apollo_standard.pth':
+    ('base', 'configs/hsdf_lane/hsdf-lane_r50_8xb4-100e_apollo-standard_official.py'),
+    'hsdflane_apollo_illus_chg.pth':
+    ('base', 'configs/hsdf_lane/hsdf-lane_r50_8xb4-100e_apollo-illus-chg_official.py'),
 }
 #: Buffers the official model precomputes from its (hard-coded) geometry.
 GEOMETRY_BUFFERS = (
@@ -34,8 +49,13 @@ GEOMETRY_BUFFERS = (
     'x_norm', 'y_norm', 'z_all', 'k_pad_mask', '_sdf_valid_mask', 'valid_indices',
     'adaptive_tau', 'base_coords_tiled', 'coord_norm_all', 'coord_valid', '_ref_2d',
     'implicit_mlp.pos_encoder.freq_bands')
-#: Entries of the model-plus-loss wrapper that belong to the losses (dropped).
-LOSS_BUFFERS = ('bce.pos_weight', )
+#: Entries of the model-plus-loss wrapper that belong to the losses (dropped), by key prefix:
+#: the ones the authors' loader drops.
+LOSS_PREFIXES = ('_gauss_kernel', 'bce.', 'loss.')
+#: Older official layout of the implicit field's coordinate embedding (Linear, BatchNorm,
+#: ReLU, Linear): the authors' loader renames ``coord_embed.3`` to ``coord_embed.2`` and drops
+#: the BatchNorm entries of ``coord_embed.1``.
+_OLD_COORD_EMBED = '.coord_embed.'
 MAX_LISTED = 10
 
 # conv / BN positions inside the official heads' nn.Sequential blocks -> our ConvModules.
@@ -108,47 +128,103 @@ def _listed(items: Sequence[str]) -> str:
     return head + more
 
 
+def mmengine_checkpoint_message(source: str, converted: bool = False) -> str:
+    """The refusal for an mmengine checkpoint given to the official-checkpoint converter."""
+    what = ('already converted by tools/model_converters/convert_official_hsdf_lane.py'
+            if converted else 'saved by mmengine: trained with this project or converted')
+    return (f'{source}: an mmengine checkpoint ("state_dict" + "meta", {what}), not one of '
+            f'the authors\' files, so there is nothing to convert. Use it as it is: '
+            f'python tools/test.py CONFIG {source}, or tools/train.py CONFIG --cfg-options '
+            f'load_from={source} (converted official weights go with their *_official config). '
+            f'Convert only the files the authors released (docs/official_checkpoints.md).')
+
+
+def _strip_prefixes(key: str) -> str:
+    """The key without the ``module.`` then ``model.`` prefix (as the authors' loader)."""
+    for prefix in ('module.', 'model.'):
+        if key.startswith(prefix):
+            key = key[len(prefix):]
+    return key
+
+
 def split_official_checkpoint(checkpoint: object,
                               source: str = 'checkpoint') -> Tuple[Dict[str, Tensor], List[str]]:
-    """The official model keys (``model.`` / ``module.`` stripped) and the dropped entries.
+    """The official model keys (prefixes stripped) and the dropped entries.
 
     Args:
         checkpoint (object): what ``torch.load`` returned for an official file: a dict with
-            ``model_state`` (training checkpoint) or a bare official state dict.
+            ``model_state`` (training checkpoint) or ``state_dict`` holding official keys, or a
+            bare official state dict. Keys may carry ``module.`` and/or ``model.``.
         source (str): file name for error messages.
 
     Returns:
         tuple[dict[str, Tensor], list[str]]: the model state dict with plain official keys
         (geometry buffers included) and the names of the dropped entries (top-level entries
-        such as ``optimizer_state`` and the loss buffers of ``model_state``).
+        such as ``optimizer_state``, and every loss buffer: keys starting with one of
+        :data:`LOSS_PREFIXES`).
+
+    Raises:
+        OfficialCheckpointError: not a dict, an empty or non-tensor state dict, two keys that
+        are the same once the prefixes are stripped, or an mmengine checkpoint (``state_dict``
+        with this project's keys).
     """
     if not isinstance(checkpoint, Mapping):
         raise OfficialCheckpointError(f'{source}: expected a dict, got {type(checkpoint)}')
-    if 'state_dict' in checkpoint and 'model_state' not in checkpoint:
-        raise OfficialCheckpointError(
-            f'{source}: has "state_dict", i.e. it is an mmengine checkpoint (already converted '
-            f'or trained with this project), not an official one')
-    dropped = []
-    state = checkpoint
-    if 'model_state' in checkpoint:
-        state = checkpoint['model_state']
-        dropped = [f'checkpoint[{key!r}]' for key in checkpoint if key != 'model_state']
+    container = next((name for name in ('model_state', 'state_dict') if name in checkpoint), None)
+    state, label, dropped = checkpoint, 'checkpoint', []
+    if container is not None:
+        state, label = checkpoint[container], container
+        dropped = [f'checkpoint[{key!r}]' for key in checkpoint if key != container]
     if not isinstance(state, Mapping) or not state:
-        raise OfficialCheckpointError(f'{source}: model_state is not a non-empty dict')
-    plain = {}
+        raise OfficialCheckpointError(f'{source}: {label} is not a non-empty dict')
+    plain, origin = {}, {}
     for key, value in state.items():
-        name = str(key)
-        for prefix in ('module.', 'model.'):
-            if name.startswith(prefix):
-                name = name[len(prefix):]
-        if name in LOSS_BUFFERS:
-            dropped.append(f'model_state[{key!r}] (loss buffer)')
+        name = _strip_prefixes(str(key))
+        if name.startswith(LOSS_PREFIXES):
+            dropped.append(f'{label}[{key!r}] (loss buffer)')
             continue
         if not isinstance(value, Tensor):
-            raise OfficialCheckpointError(f'{source}: model_state[{key!r}] is a '
+            raise OfficialCheckpointError(f'{source}: {label}[{key!r}] is a '
                                           f'{type(value).__name__}, not a tensor')
-        plain[name] = value
+        if name in plain:
+            raise OfficialCheckpointError(f'{source}: {label}[{origin[name]!r}] and '
+                                          f'{label}[{key!r}] are the same key {name!r}')
+        plain[name], origin[name] = value, key
+    if container == 'state_dict' and not any(key in plain for key in _ARCH_SIGNATURES.values()):
+        raise OfficialCheckpointError(mmengine_checkpoint_message(
+            source, converted='converter' in (checkpoint.get('meta') or {})))
     return plain, dropped
+
+
+def remap_older_layout(official: Mapping[str, Tensor]) -> Tuple[Dict[str, Tensor], List[str]]:
+    """The authors' loader's remap of the older ``coord_embed`` layout.
+
+    ``*.coord_embed.3.*`` becomes ``*.coord_embed.2.*``; the BatchNorm entries of
+    ``*.coord_embed.1`` (running statistics, and its weight/bias where running statistics are
+    present) are dropped.
+
+    Args:
+        official (Mapping[str, Tensor]): plain official keys.
+
+    Returns:
+        tuple[dict[str, Tensor], list[str]]: the remapped state dict (same order) and the
+        original names of every older-layout key (renamed or dropped).
+    """
+    remapped, older = {}, []
+    for key, value in official.items():
+        part = f'{_OLD_COORD_EMBED}1.'
+        batch_norm = part in key and (
+            key.endswith(('running_mean', 'running_var', 'num_batches_tracked'))
+            or (key.endswith(('.weight', '.bias'))
+                and f'{key.rsplit(part, 1)[0]}{part}running_mean' in official))
+        if batch_norm:
+            older.append(key)
+            continue
+        if f'{_OLD_COORD_EMBED}3.' in key:
+            older.append(key)
+            key = key.replace(f'{_OLD_COORD_EMBED}3.', f'{_OLD_COORD_EMBED}2.')
+        remapped[key] = value
+    return remapped, older
 
 
 def detect_official_arch(keys: Sequence[str], source: str = 'checkpoint') -> str:
@@ -206,15 +282,21 @@ def convert_official_state_dict(
     Raises:
         OfficialCheckpointError: listing the first offending keys when an official key has no
         rule, maps to a key our model lacks, has the wrong shape, or when our model has keys
-        the checkpoint does not provide. Nothing is returned in that case.
+        the checkpoint does not provide; naming the keys of the older ``coord_embed`` layout
+        (:func:`remap_older_layout`) when our model has no module for them. Nothing is returned
+        in that case.
     """
+    official, older = remap_older_layout(official)
     converted, geometry = {}, {}
-    problems, counts = [], dict(same_name=0, renamed=0)
+    problems, unmapped_older, counts = [], [], dict(same_name=0, renamed=0)
     for key, value in official.items():
         if key in GEOMETRY_BUFFERS:
             geometry[key] = value
             continue
         name = map_official_key(key, arch)
+        if name is None and _OLD_COORD_EMBED in key:
+            unmapped_older.append(key)
+            continue
         if name is None:
             problems.append(f'{key} (no rule)')
             continue
@@ -230,6 +312,14 @@ def convert_official_state_dict(
             continue
         counts['same_name' if name == key else 'renamed'] += 1
         converted[name] = value.to(target[name].dtype).clone()
+    if unmapped_older:
+        raise OfficialCheckpointError(
+            f'{source}: {len(older)} key(s) of an older official layout, the implicit field\'s '
+            f'coordinate embedding "coord_embed" with a BatchNorm: {_listed(older)}. The '
+            f'authors\' loader renames coord_embed.3 to coord_embed.2 and drops the BatchNorm, '
+            f'but neither the released official model nor this project\'s model has a '
+            f'coord_embed module (their loader, non-strict, leaves these weights unused), so '
+            f'the file is not converted')
     if problems:
         raise OfficialCheckpointError(
             f'{source}: not an official {arch!r} HSDF-Lane checkpoint, {len(problems)} '
