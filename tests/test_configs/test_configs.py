@@ -44,10 +44,11 @@ def data_roots(tmp_path_factory):
     apollo = str(tmp_path_factory.mktemp('apollo'))
     for frame in APOLLO_FRAMES:
         write_apollo_frame(apollo, frame)
-    for split in ('standard', 'rare_subset', 'illus_chg'):
-        for subset in ('train', 'test'):
-            write_jsonl(osp.join(apollo, 'data_splits', split, f'{subset}.json'),
-                        [apollo_record(frame) for frame in APOLLO_FRAMES])
+    for splits_dir in ('data_splits', 'authors_splits'):  # Gen-LaneNet's; the authors' own
+        for split in ('standard', 'rare_subset', 'illus_chg'):
+            for subset in ('train', 'test'):
+                write_jsonl(osp.join(apollo, splits_dir, split, f'{subset}.json'),
+                            [apollo_record(frame) for frame in APOLLO_FRAMES])
     return root, apollo
 
 

@@ -14,12 +14,12 @@ import torch
 from mmengine.config import Config
 from mmengine.registry import init_default_scope
 from mmengine.runner import Runner, load_checkpoint
-from official_model_fixture import (REPO_ROOT, official_geometry_reference,
+from official_model_fixture import (REPO_ROOT, load_converter, official_geometry_reference,
                                     official_training_checkpoint, rebuild_official_state_dict)
 
 from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (
-    OFFICIAL_CONFIGS, OfficialCheckpointError, convert_official_state_dict,
-    detect_official_arch, map_official_key, split_official_checkpoint)
+    OFFICIAL_CONFIGS, RELEASED_FILES, OfficialCheckpointError, convert_official_state_dict,
+    detect_official_arch, map_official_key, remap_older_layout, split_official_checkpoint)
 from projects.HSDF_Lane.hsdf_lane.models.utils.official_geometry import (
     compare_geometry_buffers, official_geometry_buffers)
 from projects.HSDF_Lane.hsdf_lane.registry import MODELS
@@ -172,3 +172,130 @@ def test_geometry_buffers_compared(fpn_model):
     with pytest.raises(ValueError, match="'coord_valid' has shape"):
         compare_geometry_buffers(dict(reference, coord_valid=reference['coord_valid'][:-1]),
                                  ours)
+
+
+# Every layout the authors' loader (tools/val_openlane.py, models/util/load_model.py) reads:
+# name -> (checkpoint built from the plain official state dict, expected dropped entries).
+LOSS_BUFFERS = {'bce.pos_weight': torch.tensor([10.0]), '_gauss_kernel': torch.ones(1, 1, 5, 5),
+                '_gauss_kernel_13': torch.ones(13), 'loss.heatmap.kernel': torch.ones(3),
+                'loss.sdf.scale': torch.tensor(1.0)}
+
+
+def _layout(name, state):
+    if name == 'model_state, model.':
+        return dict(model_state={f'model.{k}': v for k, v in state.items()}, epoch=7), [
+            "checkpoint['epoch']"]
+    if name == 'model_state, module.model.':
+        return dict(model_state={f'module.model.{k}': v for k, v in state.items()}), []
+    if name == 'model_state, module.':
+        return dict(model_state={f'module.{k}': v for k, v in state.items()}), []
+    if name == 'state_dict, model.':
+        return dict(state_dict={f'model.{k}': v for k, v in state.items()}), []
+    if name == 'bare, no prefix':
+        return dict(state), []
+    if name == 'loss buffers':
+        model_state = {f'model.{k}': v for k, v in state.items()}
+        model_state.update({f'model.{k}' if k != 'bce.pos_weight' else k: v
+                            for k, v in LOSS_BUFFERS.items()})
+        expected = [f"model_state[{k if k == 'bce.pos_weight' else 'model.' + k!r}] "
+                    f'(loss buffer)' for k in LOSS_BUFFERS]
+        return dict(model_state=model_state), expected
+    raise KeyError(name)
+
+
+@pytest.mark.parametrize('layout', ['model_state, model.', 'model_state, module.model.',
+                                    'model_state, module.', 'state_dict, model.',
+                                    'bare, no prefix', 'loss buffers'])
+def test_every_layout_of_the_authors_loader(layout, official_fpn, fpn_model):
+    reference, _, _ = convert_official_state_dict(official_fpn, fpn_model.state_dict(), 'fpn')
+    checkpoint, expected_dropped = _layout(layout, official_fpn)
+    official, dropped = split_official_checkpoint(checkpoint, source='x.pth')
+    assert sorted(dropped) == sorted(expected_dropped)
+    assert list(official) == list(official_fpn)
+    state, _, stats = convert_official_state_dict(official, fpn_model.state_dict(), 'fpn')
+    assert stats['geometry_buffers'] == 18 and state.keys() == reference.keys()
+    assert all(state[key] is not reference[key] and torch.equal(state[key], reference[key])
+               for key in reference)
+
+
+def test_prefixes_that_collide_are_refused(official_fpn):
+    checkpoint = dict(model_state={'model.bb.0.weight': torch.zeros(1),
+                                   'module.bb.0.weight': torch.zeros(1)})
+    with pytest.raises(OfficialCheckpointError, match="are the same key 'bb.0.weight'"):
+        split_official_checkpoint(checkpoint)
+
+
+OLDER_COORD_EMBED = {  # Linear, BatchNorm, ReLU, Linear (the older implicit-field layout)
+    'implicit_mlp.coord_embed.0.weight': (64, 39), 'implicit_mlp.coord_embed.0.bias': (64, ),
+    'implicit_mlp.coord_embed.1.weight': (64, ), 'implicit_mlp.coord_embed.1.bias': (64, ),
+    'implicit_mlp.coord_embed.1.running_mean': (64, ),
+    'implicit_mlp.coord_embed.1.running_var': (64, ),
+    'implicit_mlp.coord_embed.1.num_batches_tracked': (),
+    'implicit_mlp.coord_embed.3.weight': (64, 64), 'implicit_mlp.coord_embed.3.bias': (64, ),
+}
+
+
+def _older_layout(state):
+    older = dict(state)
+    for key, shape in OLDER_COORD_EMBED.items():
+        older[key] = torch.zeros(shape)
+    return older
+
+
+def test_older_coord_embed_layout_remapped_as_the_authors_loader():
+    state = {'implicit_mlp.compress.0.weight': torch.zeros(2)}
+    remapped, older = remap_older_layout(_older_layout(state))
+    assert sorted(older) == sorted(k for k in OLDER_COORD_EMBED if '.0.' not in k)
+    assert sorted(remapped) == sorted(['implicit_mlp.compress.0.weight',
+                                       'implicit_mlp.coord_embed.0.weight',
+                                       'implicit_mlp.coord_embed.0.bias',
+                                       'implicit_mlp.coord_embed.2.weight',
+                                       'implicit_mlp.coord_embed.2.bias'])
+    # index 1 without running statistics is not a BatchNorm: kept
+    plain = {'a.coord_embed.1.weight': torch.zeros(1)}
+    assert remap_older_layout(plain) == (plain, [])
+
+
+def test_older_coord_embed_layout_refused_naming_the_keys(official_fpn, fpn_model, tmp_path):
+    with pytest.raises(OfficialCheckpointError) as error:
+        convert_official_state_dict(_older_layout(official_fpn), fpn_model.state_dict(), 'fpn')
+    message = str(error.value)
+    assert 'older official layout' in message and 'no coord_embed module' in message
+    assert 'implicit_mlp.coord_embed.3.weight' in message
+    assert 'implicit_mlp.coord_embed.1.running_var' in message
+    src = tmp_path / 'older.pth'
+    torch.save(official_training_checkpoint(_older_layout(official_fpn)), src)
+    proc = _run_tool(src, tmp_path / 'out.pth')
+    assert proc.returncode != 0 and 'implicit_mlp.coord_embed.3.bias' in proc.stderr
+    assert not (tmp_path / 'out.pth').exists()
+
+
+def test_mmengine_checkpoints_refused_before_unpickling(converted, tmp_path):
+    """A training checkpoint (weights_only cannot read its message hub) and a converted one."""
+    from mmengine.logging import MessageHub
+    hub = MessageHub.get_instance('convert_official_test')
+    hub.update_scalar('train/loss', 1.5)
+    trained = tmp_path / 'epoch_12.pth'
+    torch.save(dict(meta=dict(epoch=12, iter=480, mmengine_version='0.10.7'),
+                    state_dict={'backbone.conv1.weight': torch.zeros(2)},
+                    message_hub=hub.state_dict()), trained)
+    with pytest.raises(Exception):  # what the plain loader says about such a file
+        torch.load(trained, weights_only=True)
+    proc = _run_tool(trained, tmp_path / 'out.pth')
+    assert proc.returncode != 0 and 'trust-checkpoint' not in proc.stderr
+    assert 'an mmengine checkpoint ("state_dict" + "meta", saved by mmengine' in proc.stderr
+    assert f'python tools/test.py CONFIG {trained}' in proc.stderr
+    dst, _ = converted
+    proc = _run_tool(dst, tmp_path / 'again.pth')
+    assert proc.returncode != 0 and 'already converted' in proc.stderr
+    assert not (tmp_path / 'out.pth').exists() and not (tmp_path / 'again.pth').exists()
+
+
+def test_released_file_names_pick_their_config():
+    tool = load_converter()
+    for name, (arch, config) in RELEASED_FILES.items():
+        assert tool.default_config(f'/downloads/{name}', arch) == str(REPO_ROOT / config)
+    assert tool.default_config('best.pth', 'base') == str(REPO_ROOT / OFFICIAL_CONFIGS['base'])
+    # a released name with the other architecture's keys: the architecture decides
+    assert tool.default_config('hsdflane_apollo_standard.pth', 'fpn') == str(
+        REPO_ROOT / OFFICIAL_CONFIGS['fpn'])

@@ -175,6 +175,10 @@ def split_official_checkpoint(checkpoint: object,
     if container is not None:
         state, label = checkpoint[container], container
         dropped = [f'checkpoint[{key!r}]' for key in checkpoint if key != container]
+    if container == 'state_dict' and not (isinstance(state, Mapping) and any(
+            _strip_prefixes(str(key)) in _ARCH_SIGNATURES.values() for key in state)):
+        raise OfficialCheckpointError(mmengine_checkpoint_message(
+            source, converted='converter' in (checkpoint.get('meta') or {})))
     if not isinstance(state, Mapping) or not state:
         raise OfficialCheckpointError(f'{source}: {label} is not a non-empty dict')
     plain, origin = {}, {}
@@ -190,9 +194,6 @@ def split_official_checkpoint(checkpoint: object,
             raise OfficialCheckpointError(f'{source}: {label}[{origin[name]!r}] and '
                                           f'{label}[{key!r}] are the same key {name!r}')
         plain[name], origin[name] = value, key
-    if container == 'state_dict' and not any(key in plain for key in _ARCH_SIGNATURES.values()):
-        raise OfficialCheckpointError(mmengine_checkpoint_message(
-            source, converted='converter' in (checkpoint.get('meta') or {})))
     return plain, dropped
 
 
