@@ -260,7 +260,7 @@ def test_older_coord_embed_layout_refused_naming_the_keys(official_fpn, fpn_mode
     with pytest.raises(OfficialCheckpointError) as error:
         convert_official_state_dict(_older_layout(official_fpn), fpn_model.state_dict(), 'fpn')
     message = str(error.value)
-    assert 'older official layout' in message and 'no coord_embed module' in message
+    assert 'older official layout' in message and 'has a coord_embed module' in message
     assert 'implicit_mlp.coord_embed.3.weight' in message
     assert 'implicit_mlp.coord_embed.1.running_var' in message
     src = tmp_path / 'older.pth'

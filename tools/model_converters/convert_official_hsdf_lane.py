@@ -97,8 +97,10 @@ def load_source(path: str, trust: bool) -> dict:
         OfficialCheckpointError, mmengine_checkpoint_message)
     if not osp.isfile(path):
         raise FileNotFoundError(f'official checkpoint not found: {path}')
-    strings = pickled_strings(path)
-    if strings and {'state_dict', 'meta'} <= strings and 'model_state' not in strings:
+    strings = pickled_strings(path) or set()
+    official_keys = any(text.endswith(('bb.0.weight', 'fpn.inner_blocks.0.weight'))
+                        for text in strings)
+    if {'state_dict', 'meta'} <= strings and 'model_state' not in strings and not official_keys:
         raise OfficialCheckpointError(mmengine_checkpoint_message(
             path, converted=any('convert_official_hsdf_lane' in text for text in strings)))
     try:

@@ -287,7 +287,8 @@ def convert_official_state_dict(
         (:func:`remap_older_layout`) when our model has no module for them. Nothing is returned
         in that case.
     """
-    official, older = remap_older_layout(official)
+    coord_embed_keys = [key for key in official if _OLD_COORD_EMBED in key]
+    official, _ = remap_older_layout(official)
     converted, geometry = {}, {}
     problems, unmapped_older, counts = [], [], dict(same_name=0, renamed=0)
     for key, value in official.items():
@@ -295,7 +296,7 @@ def convert_official_state_dict(
             geometry[key] = value
             continue
         name = map_official_key(key, arch)
-        if name is None and _OLD_COORD_EMBED in key:
+        if _OLD_COORD_EMBED in key and name not in target:
             unmapped_older.append(key)
             continue
         if name is None:
@@ -315,8 +316,9 @@ def convert_official_state_dict(
         converted[name] = value.to(target[name].dtype).clone()
     if unmapped_older:
         raise OfficialCheckpointError(
-            f'{source}: {len(older)} key(s) of an older official layout, the implicit field\'s '
-            f'coordinate embedding "coord_embed" with a BatchNorm: {_listed(older)}. The '
+            f'{source}: {len(coord_embed_keys)} key(s) of an older official layout, the implicit '
+            f'field\'s coordinate embedding "coord_embed" with a BatchNorm: '
+            f'{_listed(coord_embed_keys)}. The '
             f'authors\' loader renames coord_embed.3 to coord_embed.2 and drops the BatchNorm, '
             f'but neither the released official model nor this project\'s model has a '
             f'coord_embed module (their loader, non-strict, leaves these weights unused), so '
