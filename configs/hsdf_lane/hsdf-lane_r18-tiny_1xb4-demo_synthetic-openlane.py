@@ -5,9 +5,13 @@
 # segmentation threshold, larger minimum clusters and clustering seeded in the near rows. How
 # these were chosen and what the demo reaches: docs/cpu_demo.md.
 # Unlike the paper configs it trains from scratch (backbone init_cfg=None: no ImageNet weights
-# exist for the half-width ResNet-18) and keeps the official code's loss details (BCE pos_weight
-# 10, offset averaged over all cells, unsquared push/pull hinges), with which the demo figures
-# were measured; docs/paper_experiments.md gives the overrides for the paper losses.
+# exist for the half-width ResNet-18) and keeps its own loss forms, the official code's (BCE
+# pos_weight 10, offset averaged over all cells, unsquared push/pull hinges averaged over the
+# batch), and the rendered HSDF feature in the BEV queries (query_content='embedding+hsdf'; the
+# model bases use the learned queries only), with which the demo figures were measured. The
+# model bases' forms are the variable full_scale_forms of
+# configs/_base_/ablations/hsdf-lane_ablation-switches.py, which the small-scale ablation runner
+# applies (docs/paper_experiments.md).
 _base_ = [
     '../_base_/datasets/synthetic-openlane_demo.py', '../_base_/models/hsdf-lane_r18-tiny.py',
     '../_base_/schedules/adamw-cosine_24e.py', '../_base_/default_runtime.py'
@@ -16,13 +20,14 @@ model = dict(
     bev_grid={{_base_.bev_grid}},
     input_size={{_base_.input_size}},
     backbone=dict(init_cfg=None),
-    transformer=dict(layer_cfg=dict(attn_dropout=0.0)),
+    transformer=dict(query_content='embedding+hsdf', layer_cfg=dict(attn_dropout=0.0)),
     lane_head=dict(dropout=0.0,
                    loss_seg=dict(pos_weight=10.0),
-                   loss_embedding=dict(squared=False, loss_weight=2.0),
+                   loss_embedding=dict(squared=False, reduction='batch', loss_weight=2.0),
                    loss_offset=dict(normalize='all_pixels')),
     aux_head_2d=dict(output_size={{_base_.image_target_size}}, dropout=0.0,
-                     loss_seg=dict(pos_weight=10.0), loss_embedding=dict(squared=False)),
+                     loss_seg=dict(pos_weight=10.0),
+                     loss_embedding=dict(squared=False, reduction='batch')),
     post_processor=dict(seg_threshold=1.0, min_cluster_size=12, cluster_order='near_first'))
 
 max_epochs = 5

@@ -1,5 +1,17 @@
-# The official code's switches: loads and reproduces the released base checkpoint.
+# The official code's switches: loads and reproduces the released base checkpoint, trains with
+# the authors' schedule (cosine stepped per epoch) and evaluates as the paper reports it (the
+# BEV-LaneDet variant of the OpenLane kit). The OpenLane kit itself:
+#   --cfg-options val_evaluator.0.mode=official test_evaluator.0.mode=official
 _base_ = [
     './hsdf-lane_r50_8xb4-24e_openlane-1000.py', '../_base_/models/hsdf-lane_official-switches.py'
 ]
 model = {{_base_.official_switches}}
+param_scheduler = [
+    dict(s, **_base_.official_cosine) if s['type'] == 'CosineAnnealingLR' else s
+    for s in _base_.param_scheduler
+]
+val_evaluator = [
+    dict(m, **_base_.official_openlane_metric) if m['type'] == 'OpenLaneMetric' else m
+    for m in _base_.val_evaluator
+]
+test_evaluator = val_evaluator

@@ -55,6 +55,31 @@ def test_component_rows_build_the_right_models(tmp_path):
     assert '0.512' in text and '0.260' in text  # paper MAE of row A, measured MAE of row A
 
 
+@pytest.mark.parametrize('table', sorted(tool.TABLES))
+def test_rows_carry_the_paper_loss_forms_while_the_demo_keeps_its_own(table, tmp_path):
+    from mmengine.config import Config
+    demo = Config.fromfile(str(REPO_ROOT / tool.DEFAULT_CONFIG)).model
+    assert demo.lane_head.loss_seg.pos_weight == 10.0
+    assert demo.lane_head.loss_offset.normalize == 'all_pixels'
+    assert (demo.lane_head.loss_embedding.squared, demo.lane_head.loss_embedding.reduction) == (
+        False, 'batch')
+    assert demo.transformer.query_content == 'embedding+hsdf'
+    _, configs = _collect(table, tmp_path)
+    for _, model in configs:
+        for head in (model.lane_head, model.aux_head_2d):
+            assert head.loss_seg.pos_weight == 1.0  # eq. S1
+            assert head.loss_embedding.squared is True  # eqs. S5-S6
+            assert head.loss_embedding.reduction == 'image'  # eq. S7
+        assert model.lane_head.loss_offset.normalize == 'lane_pixels'  # eq. S4
+        assert model.lane_head.loss_embedding.loss_weight == 2.0  # the demo's training choice
+        assert model.transformer.query_content == 'embedding'
+    # --cfg-options still wins over the forms
+    _, overridden = _collect(table, tmp_path, ['--rows', tool.TABLES[table]['rows'][0][0][:1],
+                                               '--cfg-options',
+                                               'model.lane_head.loss_seg.pos_weight=10.0'])
+    assert overridden[0][1].lane_head.loss_seg.pos_weight == 10.0
+
+
 def test_height_rows_use_height_supervision_only_and_direct_regression(tmp_path):
     _, configs = _collect('height', tmp_path, ['--rows', 'Direct', 'HSDF w/o'])
     (direct_cfg, direct), (_, no_eik) = configs

@@ -1,7 +1,10 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """Train every row of one of the paper's ablation tables at the CPU-demo scale and compare.
 
-Each row is the CPU demo config (``--config``) with the row's model overrides, taken from
+Each row is the CPU demo config (``--config``) with the model bases' loss forms and BEV queries
+(``full_scale_forms``: the paper's BCE without pos_weight, offset averaged over the lane cells,
+squared push/pull hinges averaged per image; learned queries only; the demo config keeps its own)
+and the row's model overrides, all taken from
 ``configs/_base_/ablations/hsdf-lane_ablation-switches.py`` (the same variables the full-scale
 ablation configs under ``configs/hsdf_lane/ablations/`` apply), trained on the synthetic set and
 evaluated on its validation split (official OpenLane protocol + height-map metrics). The printed
@@ -126,7 +129,8 @@ def parse_args(argv: Optional[List[str]] = None) -> argparse.Namespace:
     parser.add_argument('--rows', nargs='+', help='row letters/prefixes to run (default: all)')
     parser.add_argument('--work-dir', default='work_dirs/ablation')
     parser.add_argument('--cfg-options', nargs='+', metavar='KEY=VALUE',
-                        help='applied to every row before its overrides')
+                        help='applied to every row after full_scale_forms, before the row\'s '
+                        'overrides')
     args = parser.parse_args(argv)
     args.cfg_options = parse_cfg_options(args.cfg_options)  # key=value strings -> dict
     return args
@@ -137,6 +141,7 @@ def row_config(args: argparse.Namespace, switches: Config, overrides: list,
     """The small-scale config of one row."""
     from mmengine.config import Config
     cfg = Config.fromfile(args.config)
+    cfg.merge_from_dict(dict(model=switches.full_scale_forms.to_dict()))
     if args.cfg_options:
         cfg.merge_from_dict(args.cfg_options)
     data_root = args.data.rstrip('/') + '/'

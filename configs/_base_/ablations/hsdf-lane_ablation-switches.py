@@ -19,3 +19,15 @@ height_supervision_only = dict(
         loss_embedding=dict(loss_weight=0.0),
         loss_offset=dict(loss_weight=0.0)),
     aux_head_2d=dict(loss_seg=dict(loss_weight=0.0), loss_embedding=dict(loss_weight=0.0)))
+# The model bases' forms where the CPU demo config keeps its own: the paper's loss forms
+# (supplement eqs. S1, S4, S5-S7: BCE without pos_weight, offset averaged over the lane cells,
+# squared push/pull hinges averaged per image) and the learned BEV queries only.
+# tools/analysis_tools/run_ablation.py applies it to every row before the row's overrides.
+full_scale_forms = dict(
+    transformer=dict(query_content='embedding'),
+    lane_head=dict(
+        loss_seg=dict(pos_weight=1.0),
+        loss_embedding=dict(squared=True, reduction='image'),
+        loss_offset=dict(normalize='lane_pixels')),
+    aux_head_2d=dict(loss_seg=dict(pos_weight=1.0),
+                     loss_embedding=dict(squared=True, reduction='image')))

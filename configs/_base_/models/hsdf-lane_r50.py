@@ -1,15 +1,17 @@
 # HSDF-Lane base model (paper Sec. 3, supplement S1): ResNet-50 up to layer3 (C4, 1024 channels,
 # stride 16), HSDF view transform, lane heatmap + LSPE, a 2-layer height-guided deformable
 # transformer, the BEV lane head and the 2D auxiliary head (training only).
-# Paper-faithful switches (see the README): LSPE p_geo from the height map, heatmap not detached,
-# no x0.2 gradient scale, the HSDF feature in the BEV queries (Fig. 2), cell-centre rows in
-# post-processing. The *_official experiment configs
-# flip them to reproduce the released checkpoints.
+# Paper-faithful switches (docs/paper_vs_official.md): LSPE p_geo from the height map, heatmap not
+# detached, no x0.2 gradient scale, cell-centre rows in post-processing. The BEV queries are the
+# learned embedding only, as in the authors' code (the paper does not say that F_hsdf is the query
+# content; query_content='embedding+hsdf' adds it). The *_official experiment configs flip the
+# switches to reproduce the released checkpoints.
 # Losses follow the supplement (eqs. S1-S13): BCE without pos_weight + IoU (S1-S3), offset BCE
-# averaged over the lane cells (S4), squared push/pull hinges (S5-S6; the paper gives no margins,
-# the official hinge distances 1 and 10 are kept), weights 5/60/1, 2D 3/0.5, geometry
-# 10 * (render + field + 0.1 eikonal), heatmap 5 * Gaussian focal. The official code's pos_weight
-# 10, all-pixel offset averaging and unsquared hinges are in hsdf-lane_official-switches.py.
+# averaged over the lane cells (S4), squared push/pull hinges averaged per image (S5-S7; the paper
+# gives no margins, the official hinge distances 1 and 10 are kept), weights 5/60/1, 2D 3/0.5,
+# geometry 10 * (render + field + 0.1 eikonal), heatmap 5 * Gaussian focal. The official code's
+# pos_weight 10, all-pixel offset averaging, unsquared hinges and batch-wide embedding averaging
+# are in hsdf-lane_official-switches.py.
 # The backbone starts from ImageNet (torchvision://resnet50, downloaded by mmengine on first use);
 # offline: --cfg-options model.backbone.init_cfg.checkpoint=/path/to/resnet50.pth (a local
 # torchvision state dict) or model.backbone.init_cfg=None (from scratch).
@@ -50,7 +52,7 @@ model = dict(
         embed_dims=embed_dims,
         num_layers=2,
         projection_convention='paper',
-        query_content='embedding+hsdf',
+        query_content='embedding',
         layer_cfg=dict(
             type='HeightGuidedTransformerLayer',
             feedforward_channels=embed_dims,
@@ -67,14 +69,14 @@ model = dict(
         embedding_channels=2,
         loss_seg=dict(type='LaneSegLoss', pos_weight=1.0, loss_weight=5.0),
         loss_embedding=dict(type='LanePushPullLoss', pull_margin=1.0, push_margin=10.0,
-                            squared=True, loss_weight=1.0),
+                            squared=True, reduction='image', loss_weight=1.0),
         loss_offset=dict(type='LaneOffsetLoss', normalize='lane_pixels', loss_weight=60.0)),
     aux_head_2d=dict(
         type='ImageLaneAuxHead',
         in_channels=embed_dims,
         loss_seg=dict(type='LaneSegLoss', pos_weight=1.0, loss_weight=3.0),
         loss_embedding=dict(type='LanePushPullLoss', pull_margin=1.0, push_margin=10.0,
-                            squared=True, loss_weight=0.5)),
+                            squared=True, reduction='image', loss_weight=0.5)),
     post_processor=dict(
         type='LanePostProcessor',
         seg_threshold=-1.5,

@@ -8,9 +8,9 @@ root registries), so any mmdet3d config can build our classes with
 ``default_scope='mmdet3d'``.
 """
 from mmdet3d.registry import (DATASETS, HOOKS, METRICS, MODEL_WRAPPERS, MODELS,
-                              TASK_UTILS, TRANSFORMS, VISUALIZERS)
+                              TASK_UTILS, TRANSFORMS, VISUALIZERS, WEIGHT_INITIALIZERS)
 
 __all__ = [
     'DATASETS', 'HOOKS', 'METRICS', 'MODEL_WRAPPERS', 'MODELS', 'TASK_UTILS', 'TRANSFORMS',
-    'VISUALIZERS'
+    'VISUALIZERS', 'WEIGHT_INITIALIZERS'
 ]

@@ -79,10 +79,11 @@ def test_loss_weights_and_gradients():
     targets = _targets(2, 8, 6)
     losses = head.loss(outputs, targets)
     assert set(losses) == {'loss_bev_seg', 'loss_bev_embedding', 'loss_bev_offset'}
-    seg = 5.0 * LaneSegLoss(pos_weight=10.0)(outputs['seg'], targets['seg'])
+    seg = 5.0 * LaneSegLoss(pos_weight=1.0)(outputs['seg'], targets['seg'])
     emb = LanePushPullLoss(pull_margin=1.0, push_margin=10.0)(outputs['embedding'],
                                                               targets['instance'])
-    off = 60.0 * LaneOffsetLoss('all_pixels')(outputs['offset'], targets['offset'], targets['seg'])
+    off = 60.0 * LaneOffsetLoss('lane_pixels')(outputs['offset'], targets['offset'],
+                                               targets['seg'])
     assert losses['loss_bev_seg'].item() == pytest.approx(seg.item(), rel=1e-6)
     assert losses['loss_bev_embedding'].item() == pytest.approx(emb.item(), rel=1e-6)
     assert losses['loss_bev_offset'].item() == pytest.approx(off.item(), rel=1e-6)
@@ -90,6 +91,36 @@ def test_loss_weights_and_gradients():
     assert torch.isfinite(feat.grad).all() and feat.grad.abs().sum() > 0
     for name, param in head.named_parameters():
         assert param.grad is not None and torch.isfinite(param.grad).all(), name
+
+
+#: the official loss forms, as configs/_base_/models/hsdf-lane_official-switches.py sets them
+OFFICIAL_LOSSES = dict(
+    loss_seg=dict(type='LaneSegLoss', pos_weight=10.0, loss_weight=5.0),
+    loss_embedding=dict(type='LanePushPullLoss', squared=False, reduction='batch'),
+    loss_offset=dict(type='LaneOffsetLoss', normalize='all_pixels', loss_weight=60.0))
+
+
+def test_default_losses_are_the_papers_by_hand():
+    """Zero logits and embeddings on a 4 x 6 map with two 4-cell lanes (8 of 24 cells).
+
+    Every BCE term is log 2 (p = 0.5); the soft IoU is 1 - 0.5 * 8 / (0.5 * 24 + 0.5 * 8) = 0.75;
+    the two lane centres coincide, so the push hinge is 10 on both ordered pairs, the pull 0.
+    """
+    outputs = dict(seg=torch.zeros(1, 1, 4, 6), embedding=torch.zeros(1, 2, 4, 6),
+                   offset=torch.zeros(1, 1, 4, 6))
+    targets = _targets(1, 4, 6)
+    log2 = math.log(2.0)
+    paper = BEVLaneHead(8).loss(outputs, targets)
+    # eq. S1 plain BCE; eq. S4 averaged over the 8 lane cells; eqs. S5-S7 squared hinge
+    assert paper['loss_bev_seg'].item() == pytest.approx(5.0 * (log2 + 0.75), rel=1e-6)
+    assert paper['loss_bev_offset'].item() == pytest.approx(60.0 * log2, rel=1e-6)
+    assert paper['loss_bev_embedding'].item() == pytest.approx(10.0**2, rel=1e-6)
+    official = BEVLaneHead(8, **OFFICIAL_LOSSES).loss(outputs, targets)
+    # pos_weight 10 on the 8 lane cells; offset over all 24 cells; unsquared hinge
+    assert official['loss_bev_seg'].item() == pytest.approx(
+        5.0 * (log2 * (10 * 8 + 16) / 24 + 0.75), rel=1e-6)
+    assert official['loss_bev_offset'].item() == pytest.approx(60.0 * log2 * 8 / 24, rel=1e-6)
+    assert official['loss_bev_embedding'].item() == pytest.approx(10.0, rel=1e-6)
 
 
 def test_loss_configs_and_missing_keys():

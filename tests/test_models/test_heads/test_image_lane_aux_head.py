@@ -1,4 +1,6 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+import math
+
 import pytest
 import torch
 from torch import nn
@@ -43,7 +45,7 @@ def test_loss_weights_and_gradients():
     instance[1, :, 6:, 12] = 2
     losses = head.loss(outputs, dict(seg=seg, instance=instance))
     assert set(losses) == {'loss_2d_seg', 'loss_2d_embedding'}
-    expected_seg = 3.0 * LaneSegLoss(pos_weight=10.0)(outputs['seg'], seg)
+    expected_seg = 3.0 * LaneSegLoss(pos_weight=1.0)(outputs['seg'], seg)
     expected_emb = 0.5 * LanePushPullLoss()(outputs['embedding'], instance)
     assert losses['loss_2d_seg'].item() == pytest.approx(expected_seg.item(), rel=1e-6)
     assert losses['loss_2d_embedding'].item() == pytest.approx(expected_emb.item(), rel=1e-6)
@@ -51,6 +53,29 @@ def test_loss_weights_and_gradients():
     assert torch.isfinite(feat.grad).all() and feat.grad.abs().sum() > 0
     with pytest.raises(ValueError, match='seg'):
         head.loss(outputs, dict(instance=instance))
+
+
+def test_default_losses_are_the_papers_by_hand():
+    """Zero logits and embeddings on a 4 x 6 map with two 4-pixel lanes (8 of 24 pixels):
+    every BCE term is log 2, the soft IoU 0.75, the push hinge 10 on both ordered pairs."""
+    outputs = dict(seg=torch.zeros(1, 1, 4, 6), embedding=torch.zeros(1, 2, 4, 6))
+    seg = torch.zeros(1, 1, 4, 6)
+    instance = torch.zeros(1, 1, 4, 6, dtype=torch.long)
+    seg[..., 1] = seg[..., 4] = 1
+    instance[..., 1], instance[..., 4] = 1, 2
+    targets = dict(seg=seg, instance=instance)
+    log2 = math.log(2.0)
+    paper = ImageLaneAuxHead(8, output_size=(4, 6)).loss(outputs, targets)
+    assert paper['loss_2d_seg'].item() == pytest.approx(3.0 * (log2 + 0.75), rel=1e-6)
+    assert paper['loss_2d_embedding'].item() == pytest.approx(0.5 * 10.0**2, rel=1e-6)
+    official = ImageLaneAuxHead(
+        8, output_size=(4, 6),
+        loss_seg=dict(type='LaneSegLoss', pos_weight=10.0, loss_weight=3.0),
+        loss_embedding=dict(type='LanePushPullLoss', squared=False, reduction='batch',
+                            loss_weight=0.5)).loss(outputs, targets)
+    assert official['loss_2d_seg'].item() == pytest.approx(
+        3.0 * (log2 * (10 * 8 + 16) / 24 + 0.75), rel=1e-6)
+    assert official['loss_2d_embedding'].item() == pytest.approx(0.5 * 10.0, rel=1e-6)
 
 
 def _record_shape(seen: dict, name: str):

@@ -23,14 +23,15 @@ def _camera(batch_size):
     return intrinsic.expand(batch_size, 3, 3), ground2cam.expand(batch_size, 4, 4)
 
 
-def _small_transformer(num_levels=2, convention='paper', embed_dims=32):
+def _small_transformer(num_levels=2, convention='paper', embed_dims=32, **kwargs):
     return MODELS.build(
         dict(type='HeightGuidedTransformer',
              bev_grid=SMALL_GRID,
              embed_dims=embed_dims,
              num_layers=2,
              layer_cfg=dict(feedforward_channels=2 * embed_dims, num_levels=num_levels),
-             projection_convention=convention))
+             projection_convention=convention,
+             **kwargs))
 
 
 def _num_params(module: torch.nn.Module) -> int:
@@ -99,9 +100,7 @@ def test_forward_shapes_levels_and_gradients():
 
     handle = transformer.layers[0].register_forward_pre_hook(capture, with_kwargs=True)
     bev_pos = lspe(heatmap, height)
-    hsdf_feat = torch.randn(2, 32, 20, 8, requires_grad=True)  # paper default: F_hsdf in the queries
-    out = transformer(img_feats, height, bev_pos, intrinsic, ground2cam, INPUT_SIZE,
-                      hsdf_feat=hsdf_feat)
+    out = transformer(img_feats, height, bev_pos, intrinsic, ground2cam, INPUT_SIZE)
     handle.remove()
     assert tuple(out.shape) == (2, 32, 20, 8)
     assert captured['shapes'].tolist() == [[6, 8], [3, 4]]
@@ -125,6 +124,32 @@ def test_forward_shapes_levels_and_gradients():
     assert img_feats[0].grad.abs().sum() > 0
     # The height map is not detached: the gradient comes back through the reference points.
     assert height.grad is not None and height.grad.abs().sum() > 0
+
+
+def test_query_content_learned_only_by_default_hsdf_as_option():
+    torch.manual_seed(2)
+    learned = _small_transformer(num_levels=1).eval()
+    assert learned.query_content == 'embedding'
+    with_hsdf = _small_transformer(num_levels=1, query_content='embedding+hsdf').eval()
+    with_hsdf.load_state_dict(learned.state_dict())
+    feats = [torch.randn(1, 32, 6, 8)]
+    height = torch.zeros(1, 1, 20, 8)
+    pos = torch.randn(1, 160, 32)
+    intrinsic, ground2cam = _camera(1)
+    hsdf_feat = torch.randn(1, 32, 20, 8, requires_grad=True)
+    args = (feats, height, pos, intrinsic, ground2cam, INPUT_SIZE)
+    plain = learned(*args)
+    # the default ignores F_hsdf; the option adds it to the learned embedding (same parameters)
+    assert torch.equal(learned(*args, hsdf_feat=hsdf_feat), plain)
+    added = with_hsdf(*args, hsdf_feat=hsdf_feat)
+    assert not torch.allclose(added, plain)
+    added.square().mean().backward()
+    assert hsdf_feat.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match='needs hsdf_feat'):
+        with_hsdf(*args)
+    with pytest.raises(ValueError, match='query_content'):
+        HeightGuidedTransformer(SMALL_GRID, embed_dims=32, num_layers=1,
+                                layer_cfg=dict(feedforward_channels=32), query_content='hsdf')
 
 
 def test_bad_inputs_raise_value_error():

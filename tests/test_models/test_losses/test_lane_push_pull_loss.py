@@ -37,11 +37,47 @@ def test_paper_squared_values_and_weights():
     assert weighted.item() == pytest.approx(3.0, rel=1e-12)
 
 
-def test_batch_items_are_averaged_and_ids_are_per_image():
+def test_official_batch_form_averages_all_items_and_ids_are_per_image():
     emb_b, inst_b = _maps([[50, 50], [50, 50.5], [0, 0], [0, 0], [0, 0]], [1, 1, 0, 0, 0])
-    loss = LanePushPullLoss(squared=False)(torch.cat([EMB, emb_b]), torch.cat([INST, inst_b]))
+    loss = LanePushPullLoss(squared=False, reduction='batch')(torch.cat([EMB, emb_b]),
+                                                             torch.cat([INST, inst_b]))
     # pull items 1, 2, 0 (the id 1 of image 1 is its own lane) -> 1; push pairs of image 0 only
     assert loss.item() == pytest.approx(1.0 + 6.0, rel=1e-12)
+
+
+# a second image with three lanes: lane 1 (0,0), (0,2) -> centre (0,1), distances 1, 1; lane 2
+# (20,0) alone; lane 3 (0,6), (0,10) -> centre (0,8), distances 2, 2. Centre distances:
+# |c1 - c3| = 7, |c1 - c2| = sqrt(401) and |c2 - c3| = sqrt(464), both > 10.
+EMB_3, INST_3 = _maps([[0, 0], [0, 2], [20, 0], [0, 6], [0, 10]], [1, 1, 2, 3, 3])
+TWO_IMAGES = (torch.cat([EMB, EMB_3]), torch.cat([INST, INST_3]))
+
+
+def test_paper_form_averages_per_image_then_over_the_batch():
+    """Eq. S7 per image, by hand (squared hinges, margins 1 and 10)."""
+    # image 0 (2 lanes): pull (1^2 + 2^2) / 2 = 2.5; push (10 - 4)^2 = 36 on both ordered pairs
+    image_0 = (1.0 + 4.0) / 2 + (36.0 + 36.0) / 2
+    # image 1 (3 lanes): pull (0 + 0 + (2 - 1)^2) / 3; push (10 - 7)^2 = 9 on 2 of 6 pairs
+    image_1 = (0.0 + 0.0 + 1.0) / 3 + (9.0 + 9.0) / 6
+    loss = LanePushPullLoss()(*TWO_IMAGES)
+    assert LanePushPullLoss().reduction == 'image'
+    assert loss.item() == pytest.approx((image_0 + image_1) / 2, rel=1e-12)
+    # an image without lanes contributes 0 and counts in the batch
+    empty = torch.zeros_like(INST_3)
+    with_empty = LanePushPullLoss()(torch.cat([TWO_IMAGES[0], EMB_3]),
+                                    torch.cat([TWO_IMAGES[1], empty]))
+    assert with_empty.item() == pytest.approx((image_0 + image_1) / 3, rel=1e-12)
+    # the batch-wide form of the same items: 5 pull items, 8 ordered pairs
+    batch = LanePushPullLoss(reduction='batch')(*TWO_IMAGES)
+    assert batch.item() == pytest.approx((1 + 4 + 0 + 0 + 1) / 5 + (36 * 2 + 9 * 2) / 8,
+                                         rel=1e-12)
+
+
+def test_official_form_on_two_images_by_hand():
+    loss = MODELS.build(dict(type='LanePushPullLoss', squared=False, reduction='batch'))
+    # unsquared items: pull 1, 2 | 0, 0, 1 over 5 lanes; push 6, 6 | 3, 3 (and 4 zeros) over 8
+    assert loss(*TWO_IMAGES).item() == pytest.approx(4 / 5 + 18 / 8, rel=1e-12)
+    with pytest.raises(ValueError, match='reduction'):
+        LanePushPullLoss(reduction='mean')
 
 
 def test_push_mean_over_ordered_pairs():

@@ -47,14 +47,18 @@ class BEVLaneHead(BaseModule):
         dropout (float): Dropout2d probability in the residual blocks. Defaults to 0.2.
         norm_cfg (dict, optional): norm layer config; None means BN.
         loss_seg (dict, optional): segmentation loss config, called as
-            ``loss(seg_logits, seg_target)``. Defaults to
-            ``dict(type='LaneSegLoss', pos_weight=10.0, loss_weight=5.0)``.
+            ``loss(seg_logits, seg_target)``. Defaults to the paper's
+            ``dict(type='LaneSegLoss', pos_weight=1.0, loss_weight=5.0)`` (plain BCE + IoU,
+            supplement eqs. S1-S3; the official code uses ``pos_weight=10.0``).
         loss_embedding (dict, optional): embedding loss config, called as
-            ``loss(embedding, instance)``. Defaults to
-            ``dict(type='LanePushPullLoss', pull_margin=1.0, push_margin=10.0, loss_weight=1.0)``.
+            ``loss(embedding, instance)``. Defaults to the paper's
+            ``dict(type='LanePushPullLoss', pull_margin=1.0, push_margin=10.0, squared=True,
+            reduction='image', loss_weight=1.0)`` (eqs. S5-S7; official: ``squared=False``,
+            ``reduction='batch'``).
         loss_offset (dict, optional): offset loss config, called as
-            ``loss(offset_logits, offset_target, seg_target)``. Defaults to
-            ``dict(type='LaneOffsetLoss', normalize='all_pixels', loss_weight=60.0)``.
+            ``loss(offset_logits, offset_target, seg_target)``. Defaults to the paper's
+            ``dict(type='LaneOffsetLoss', normalize='lane_pixels', loss_weight=60.0)``
+            (averaged over the lane cells, eq. S4; official: ``'all_pixels'``).
         init_cfg (dict, optional): mmengine init config. Defaults to None: the official
             initialisation (Kaiming-normal fan_out convs, BN 1 / 0) is applied at construction.
     """
@@ -75,14 +79,16 @@ class BEVLaneHead(BaseModule):
             raise ValueError(f'BEVLaneHead: in_channels ({in_channels}) and embedding_channels '
                              f'({embedding_channels}) must be positive')
         if loss_seg is None:
-            loss_seg = dict(type='LaneSegLoss', pos_weight=10.0, loss_weight=5.0)
+            loss_seg = dict(type='LaneSegLoss', pos_weight=1.0, loss_weight=5.0)
         if loss_embedding is None:
             loss_embedding = dict(type='LanePushPullLoss',
                                   pull_margin=1.0,
                                   push_margin=10.0,
+                                  squared=True,
+                                  reduction='image',
                                   loss_weight=1.0)
         if loss_offset is None:
-            loss_offset = dict(type='LaneOffsetLoss', normalize='all_pixels', loss_weight=60.0)
+            loss_offset = dict(type='LaneOffsetLoss', normalize='lane_pixels', loss_weight=60.0)
         self.in_channels = in_channels
         self.upsample_first = bool(upsample_first)
         if len(channels) != 2 or min(channels) <= 0:

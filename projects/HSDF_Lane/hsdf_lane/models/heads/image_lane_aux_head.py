@@ -45,11 +45,14 @@ class ImageLaneAuxHead(BaseModule):
         dropout (float): Dropout2d probability in the residual blocks. Defaults to 0.2.
         norm_cfg (dict, optional): norm layer config; None means BN.
         loss_seg (dict, optional): segmentation loss config, called as
-            ``loss(seg_logits, seg_target)``. Defaults to
-            ``dict(type='LaneSegLoss', pos_weight=10.0, loss_weight=3.0)``.
+            ``loss(seg_logits, seg_target)``. Defaults to the paper's
+            ``dict(type='LaneSegLoss', pos_weight=1.0, loss_weight=3.0)`` (plain BCE + IoU,
+            supplement eqs. S1-S3 and S8; the official code uses ``pos_weight=10.0``).
         loss_embedding (dict, optional): embedding loss config, called as
-            ``loss(embedding, instance)``. Defaults to
-            ``dict(type='LanePushPullLoss', pull_margin=1.0, push_margin=10.0, loss_weight=0.5)``.
+            ``loss(embedding, instance)``. Defaults to the paper's
+            ``dict(type='LanePushPullLoss', pull_margin=1.0, push_margin=10.0, squared=True,
+            reduction='image', loss_weight=0.5)`` (eqs. S5-S7; official: ``squared=False``,
+            ``reduction='batch'``).
         init_cfg (dict, optional): mmengine init config. Defaults to None: the official
             initialisation (Kaiming-normal fan_out convs, BN 1 / 0) is applied at construction.
     """
@@ -73,11 +76,13 @@ class ImageLaneAuxHead(BaseModule):
             raise ValueError(f'ImageLaneAuxHead: output_size must be a positive (height, width), '
                              f'got {output_size}')
         if loss_seg is None:
-            loss_seg = dict(type='LaneSegLoss', pos_weight=10.0, loss_weight=3.0)
+            loss_seg = dict(type='LaneSegLoss', pos_weight=1.0, loss_weight=3.0)
         if loss_embedding is None:
             loss_embedding = dict(type='LanePushPullLoss',
                                   pull_margin=1.0,
                                   push_margin=10.0,
+                                  squared=True,
+                                  reduction='image',
                                   loss_weight=0.5)
         if len(upsample_scales) != 2 or min(upsample_scales) < 1:
             raise ValueError(f'ImageLaneAuxHead: upsample_scales must be two factors >= 1, got '

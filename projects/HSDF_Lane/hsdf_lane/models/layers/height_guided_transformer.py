@@ -19,8 +19,9 @@ QUERY_CONTENTS = ('embedding', 'embedding+hsdf')
 class HeightGuidedTransformer(BaseModule):
     """Stack of :class:`HeightGuidedTransformerLayer` over learned BEV queries.
 
-    The queries are an ``nn.Embedding(H * W, C)`` (one per BEV cell, row-major), plus the rendered
-    HSDF feature with ``query_content='embedding+hsdf'`` (the default). Each cell centre ``(x, y)`` of the BEV grid is lifted to
+    The queries are an ``nn.Embedding(H * W, C)`` (one per BEV cell, row-major); with
+    ``query_content='embedding+hsdf'`` the rendered HSDF feature is added to them. Each cell
+    centre ``(x, y)`` of the BEV grid is lifted to
     ``(x, y, height[i, j])`` with the predicted height map and projected into the level-0 image
     feature map with :func:`project_to_feature`; the same normalised point is used for every
     level. The height map is **not** detached: the cross-attention loss back-propagates through
@@ -41,10 +42,11 @@ class HeightGuidedTransformer(BaseModule):
         projection_convention (str): ``'paper'`` (align_corners=False, consistent with mmcv's
             deformable attention) or ``'official'`` (``u / (W_f - 1)``, the released
             checkpoints). Defaults to ``'paper'``.
-        query_content (str): ``'embedding'`` (official code: the learned embedding is the only
-            query content) or ``'embedding+hsdf'`` (paper Fig. 2: the rendered HSDF feature,
-            enhanced by LSPE, feeds the queries; it is added to the learned embedding, so the
-            parameters are the same). Defaults to ``'embedding+hsdf'`` (the paper).
+        query_content (str): ``'embedding'``: the learned embedding is the only query content,
+            as in the authors' code; ``'embedding+hsdf'``: the rendered HSDF feature is added to
+            it (one reading of the paper's Fig. 2, whose text has the heatmap predicted from
+            F_hsdf enter the queries as a positional encoding only; same parameters).
+            Defaults to ``'embedding'`` (docs/paper_vs_official.md, "BEV query content").
         init_cfg (dict, optional): mmengine init config. Defaults to None.
     """
 
@@ -54,7 +56,7 @@ class HeightGuidedTransformer(BaseModule):
                  num_layers: int,
                  layer_cfg: Mapping,
                  projection_convention: str = 'paper',
-                 query_content: str = 'embedding+hsdf',
+                 query_content: str = 'embedding',
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
         if query_content not in QUERY_CONTENTS:
