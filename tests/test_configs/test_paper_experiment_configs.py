@@ -51,13 +51,17 @@ def test_losses_follow_the_paper_or_the_official_code(official):
     for head in (model.lane_head, model.aux_head_2d):
         assert head.loss_seg.pos_weight == (10.0 if official else 1.0)
         assert head.loss_embedding.squared is (not official)
+        assert head.loss_embedding.reduction == ('batch' if official else 'image')
         assert (head.loss_embedding.pull_margin, head.loss_embedding.push_margin) == (1.0, 10.0)
     assert model.lane_head.loss_offset.normalize == ('all_pixels' if official else 'lane_pixels')
     assert model.lspe.semantic_encoding == 'vector'
-    assert model.transformer.query_content == ('embedding' if official else 'embedding+hsdf')
+    # the paper is ambiguous about the query content: the authors' learned queries in both
+    assert model.transformer.query_content == 'embedding'
 
 
 def test_class_defaults_follow_the_paper():
+    """Every class default is the paper's where it is explicit, the authors' code's where the
+    paper is ambiguous (the BEV query content)."""
     init_default_scope('mmdet3d')
     grid = dict(forward_range=(3., 13.), lateral_range=(-2., 2.), resolution=0.5)
     lspe = MODELS.build(dict(type='LSPE', bev_grid=grid, embed_dims=8))
@@ -65,10 +69,20 @@ def test_class_defaults_follow_the_paper():
                                                                                  'vector')
     transformer = MODELS.build(dict(type='HeightGuidedTransformer', bev_grid=grid, embed_dims=8,
                                     num_layers=1, layer_cfg=dict(feedforward_channels=8)))
-    assert transformer.query_content == 'embedding+hsdf'
+    assert transformer.query_content == 'embedding'
     assert MODELS.build(dict(type='LaneSegLoss')).pos_weight == 1.0
     assert MODELS.build(dict(type='LaneOffsetLoss')).normalize == 'lane_pixels'
-    assert MODELS.build(dict(type='LanePushPullLoss')).squared is True
+    push_pull = MODELS.build(dict(type='LanePushPullLoss'))
+    assert (push_pull.squared, push_pull.reduction) == (True, 'image')
+    bev = MODELS.build(dict(type='BEVLaneHead', in_channels=8))
+    aux = MODELS.build(dict(type='ImageLaneAuxHead', in_channels=8))
+    for head in (bev, aux):
+        assert head.loss_seg.pos_weight == 1.0
+        assert (head.loss_embedding.squared, head.loss_embedding.reduction) == (True, 'image')
+    assert bev.loss_offset.normalize == 'lane_pixels'
+    assert (bev.loss_seg.loss_weight, bev.loss_embedding.loss_weight,
+            bev.loss_offset.loss_weight) == (5.0, 1.0, 60.0)
+    assert (aux.loss_seg.loss_weight, aux.loss_embedding.loss_weight) == (3.0, 0.5)
 
 
 @pytest.mark.parametrize('base', [f'{P1000}', f'{P300}', 'hsdf-lane_r50-fpn_8xb4-24e_openlane-1000',

@@ -2,6 +2,8 @@
 # P3 feeds the HSDF sampling and the 2D head, all three levels feed a 4-layer transformer
 # (see docs/paper_experiments.md). Same losses, initialisation and paper/official switches as
 # hsdf-lane_r50.py (the FPN backbone runs all four ResNet stages from torchvision://resnet50).
+# The FPN keeps mmdet's default (Xavier) init; the official FPN's PyTorch default init is
+# official_fpn_switches in hsdf-lane_official-switches.py.
 _base_ = ['./hsdf-lane_r50.py']
 embed_dims = 256
 model = dict(

@@ -1,6 +1,8 @@
 # The paper's schedule (supplement "Training Details"; docs/paper_vs_official.md "Schedule"): AdamW
-# lr 5e-4, weight decay 1e-2, gradient clipping 35, 1000-iteration linear warmup from ~0, then
-# cosine annealing to 0 over 24 epochs (per iteration here; the official code steps it per epoch).
+# lr 5e-4, weight decay 1e-2, 1000-iteration linear warmup from ~0, then cosine annealing to 0
+# over 24 epochs. The paper states neither the gradient clipping (35, the authors' code) nor how
+# often the cosine steps: per iteration here, once per epoch in the authors' code and the
+# *_official configs (official_cosine in configs/_base_/models/hsdf-lane_official-switches.py).
 # Global batch 32: 8 GPUs x 4 images. With fewer GPUs keep 32 by accumulating gradients, e.g.
 #   --cfg-options optim_wrapper.accumulative_counts=4      (2 GPUs x 4 images x 4 steps)
 # or enable --auto-scale-lr to scale the lr to the real batch size instead.
