@@ -92,6 +92,7 @@ def test_official_cosine_gives_the_authors_epoch_learning_rates():
     rates = []
     for _ in range(cfg.train_cfg.max_epochs):
         rates.append(optimizer.param_groups[0]['lr'])
+        optimizer.step()  # (no gradient: nothing moves)
         scheduler.step()  # once per epoch (ParamSchedulerHook.after_train_epoch)
     expected = [2.5e-4 * (1 + math.cos(math.pi * e / 24)) for e in range(24)]
     assert rates == pytest.approx(expected, rel=1e-9)

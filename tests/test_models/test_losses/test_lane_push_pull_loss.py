@@ -60,22 +60,22 @@ def test_paper_form_averages_per_image_then_over_the_batch():
     image_1 = (0.0 + 0.0 + 1.0) / 3 + (9.0 + 9.0) / 6
     loss = LanePushPullLoss()(*TWO_IMAGES)
     assert LanePushPullLoss().reduction == 'image'
-    assert loss.item() == pytest.approx((image_0 + image_1) / 2, rel=1e-12)
+    assert loss.item() == pytest.approx((image_0 + image_1) / 2, rel=1e-6)  # float32 math
     # an image without lanes contributes 0 and counts in the batch
     empty = torch.zeros_like(INST_3)
     with_empty = LanePushPullLoss()(torch.cat([TWO_IMAGES[0], EMB_3]),
                                     torch.cat([TWO_IMAGES[1], empty]))
-    assert with_empty.item() == pytest.approx((image_0 + image_1) / 3, rel=1e-12)
+    assert with_empty.item() == pytest.approx((image_0 + image_1) / 3, rel=1e-6)
     # the batch-wide form of the same items: 5 pull items, 8 ordered pairs
     batch = LanePushPullLoss(reduction='batch')(*TWO_IMAGES)
     assert batch.item() == pytest.approx((1 + 4 + 0 + 0 + 1) / 5 + (36 * 2 + 9 * 2) / 8,
-                                         rel=1e-12)
+                                         rel=1e-6)
 
 
 def test_official_form_on_two_images_by_hand():
     loss = MODELS.build(dict(type='LanePushPullLoss', squared=False, reduction='batch'))
     # unsquared items: pull 1, 2 | 0, 0, 1 over 5 lanes; push 6, 6 | 3, 3 (and 4 zeros) over 8
-    assert loss(*TWO_IMAGES).item() == pytest.approx(4 / 5 + 18 / 8, rel=1e-12)
+    assert loss(*TWO_IMAGES).item() == pytest.approx(4 / 5 + 18 / 8, rel=1e-6)
     with pytest.raises(ValueError, match='reduction'):
         LanePushPullLoss(reduction='mean')
 
