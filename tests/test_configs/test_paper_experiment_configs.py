@@ -123,6 +123,10 @@ def test_component_ablation_rows():
         assert view[row].loss_render and view[row].loss_field and view[row].loss_eikonal
     data = _load(ABL / f'{P300}_abl-a.py').train_dataloader.dataset
     assert data.version == 'lane3d_300'
+    # without LSPE nothing reads the rendered HSDF feature: DDP must allow unused parameters
+    no_lspe = [ABL / f'{P300}_abl-{row}.py' for row in 'abc'] + [ABL / f'{P1000}_lspe-a-none.py']
+    assert all(_load(path).get('find_unused_parameters') is True for path in no_lspe)
+    assert _load(ABL / f'{P300}_abl-d.py').get('find_unused_parameters') is None
 
 
 def test_theta_and_lspe_rows():

@@ -71,7 +71,8 @@ def test_rows_carry_the_paper_loss_forms_while_the_demo_keeps_its_own(table, tmp
             assert head.loss_embedding.squared is True  # eqs. S5-S6
             assert head.loss_embedding.reduction == 'image'  # eq. S7
         assert model.lane_head.loss_offset.normalize == 'lane_pixels'  # eq. S4
-        assert model.lane_head.loss_embedding.loss_weight == 2.0  # the demo's training choice
+        # the demo's training choice (the height table trains on the height losses only)
+        assert model.lane_head.loss_embedding.loss_weight == (0.0 if table == 'height' else 2.0)
         assert model.transformer.query_content == 'embedding'
     # --cfg-options still wins over the forms
     _, overridden = _collect(table, tmp_path, ['--rows', tool.TABLES[table]['rows'][0][0][:1],

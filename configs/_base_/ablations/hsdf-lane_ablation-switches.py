@@ -1,7 +1,10 @@
 # Model overrides of the paper's ablation rows (docs/paper_experiments.md maps every row to its
 # config). Experiment configs apply one with `model = {{_base_.<name>}}` (a variable, so it
 # combines with any model base); configs that need two inherit a config that applies the first.
-# no LSPE (component table rows A-C, LSPE table row A): no heatmap head, so no L_hm either
+# no LSPE (component table rows A-C, LSPE table row A): no heatmap head, so no L_hm either.
+# With the learned BEV queries nothing reads the rendered HSDF feature then (the HSDF branch acts
+# through the heights only) and its refinement block gets no gradient: the experiment configs
+# that apply it set find_unused_parameters = True for distributed training.
 no_lspe = dict(heatmap_head=None, lspe=dict(semantic_encoding='none'))
 # LSPE design table rows B and C
 lspe_mlp = dict(lspe=dict(semantic_encoding='mlp'))

@@ -4,3 +4,4 @@ _base_ = [
     '../../_base_/ablations/hsdf-lane_ablation-switches.py'
 ]
 model = {{_base_.no_lspe}}
+find_unused_parameters = True  # DDP: nothing reads the rendered HSDF feature without LSPE

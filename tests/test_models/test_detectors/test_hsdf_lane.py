@@ -166,7 +166,13 @@ def test_no_lspe_removes_the_heatmap_head_and_its_loss():
     model, losses, outputs, predicted, missing = _tiny_loss_and_outputs(cfg)
     assert model.heatmap_head is None and 'loss_heatmap' not in losses
     assert 'heatmap' not in outputs and {'loss_bev_seg', 'loss_hsdf_render'} <= set(losses)
-    assert missing == [] and len(predicted) == 2
+    assert len(predicted) == 2
+    # with the learned BEV queries nothing reads F_hsdf without the heatmap head: only its
+    # refinement block gets no gradient (the no-LSPE configs set find_unused_parameters)
+    assert missing and all(name.startswith('view_transform.renderer.feature_smooth.')
+                           for name in missing)
+    cfg.transformer.query_content = 'embedding+hsdf'  # F_hsdf in the queries: every parameter
+    assert _tiny_loss_and_outputs(cfg)[-1] == []
     cfg.lspe.semantic_encoding = 'vector'
     with pytest.raises(ValueError, match="semantic_encoding='none'"):
         MODELS.build(cfg)
