@@ -1,6 +1,6 @@
-# The geometry core with the official code's switches (released checkpoints).
-_base_ = ['./hsdf-geometry_openlane-grid.py']
-view_transform = dict(
-    sampler=dict(placement='fixed_spacing', projection_convention='official'),
-    renderer=dict(learnable_tau=False),
-    loss_eikonal=dict(reduction='pair_mean'))
+# The geometry core with the official code's switches (released checkpoints), taken from the
+# shared official switch base.
+_base_ = [
+    './hsdf-geometry_openlane-grid.py', '../_base_/models/hsdf-lane_official-switches.py'
+]
+view_transform = {{_base_.official_switches.view_transform}}
