@@ -6,6 +6,10 @@ _base_ = [
     '../_base_/models/hsdf-lane_official-switches.py'
 ]
 model = {{_base_.official_switches}}
+param_scheduler = [
+    dict(s, **_base_.official_cosine) if s['type'] == 'CosineAnnealingLR' else s
+    for s in _base_.param_scheduler
+]
 train_dataloader = dict(dataset=dict(split_dir='authors_splits'))
 val_dataloader = dict(dataset=dict(split_dir='authors_splits'))
 test_dataloader = val_dataloader
