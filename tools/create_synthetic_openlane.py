@@ -22,9 +22,18 @@ gives the training split another style or a mixture (``varied``: segments drawn 
 JSON object of ``SyntheticSceneConfig`` fields over it, ``--set`` overrides single fields after
 that (dotted keys reach into dict fields); ``--show-config`` prints the resulting config and
 exits. See docs/data_preparation.md.
+
+An output root that already holds a set is checked against its record
+(``synthetic_splits.json``, ``synthetic_styles.json``): the same set is left as it is (exit 0),
+a split made otherwise, or files the record does not name, are refused with what differs;
+``--overwrite`` empties the root first. A split of a new name (``--split-name``) is added
+beside the splits there.
 """
 import argparse
 import json
+import os
+import os.path as osp
+import shutil
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -74,11 +83,15 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--show-config',
                         action='store_true',
                         help='print the scene config as JSON and exit')
+    parser.add_argument('--overwrite',
+                        action='store_true',
+                        help='empty --out-dir first (everything in it) when it holds another '
+                        'set')
     args = parser.parse_args(argv)
     if args.out_dir is None and not args.show_config:
         parser.error('--out-dir is required')
     if args.train_style is not None:
-        from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import style_mixture
+        from projects.HSDF_Lane.synthetic_openlane.styles import style_mixture
         try:
             style_mixture(args.train_style)
         except ValueError as error:
@@ -91,21 +104,21 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def build_scene_config(args: argparse.Namespace):
     """Scene config: ``--style``, then ``--scene-config``, ``--frames-per-segment``, ``--set``."""
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import style_config
+    from projects.HSDF_Lane.synthetic_openlane.styles import style_config
     return apply_config_options(args, style_config(getattr(args, 'style', 'default')))
 
 
 def build_train_scene_configs(args: argparse.Namespace) -> list:
     """The training split's configs: ``--train-style`` (a style or a mixture) with the same
     options as :func:`build_scene_config`."""
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import style_mixture
+    from projects.HSDF_Lane.synthetic_openlane.styles import style_mixture
     return [apply_config_options(args, config) for config in style_mixture(args.train_style)]
 
 
 def apply_config_options(args: argparse.Namespace, config):
     """``--scene-config``, ``--frames-per-segment`` and ``--set`` applied to ``config``."""
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.scene_config import (
-        apply_overrides, config_from_overrides)
+    from projects.HSDF_Lane.synthetic_openlane.scene_config import (apply_overrides,
+                                                                    config_from_overrides)
     if args.scene_config:
         with open(args.scene_config) as handle:
             overrides = json.load(handle)
@@ -129,21 +142,39 @@ def main(argv=None) -> None:
         from dataclasses import asdict
         print(json.dumps(asdict(config), indent=1, default=str))
         return
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (generate_synthetic_openlane,
-                                                                  record_styles)
-    generate_synthetic_openlane(args.out_dir,
-                                args.num_train,
-                                args.num_val,
-                                seed=args.seed,
-                                image_size=args.image_size,
-                                workers=args.workers,
-                                scene_config=train_configs,
-                                val_split=args.split_name,
-                                val_scene_config=config)
+    from projects.HSDF_Lane.synthetic_openlane import (ExistingSetError, check_root,
+                                                       generate_synthetic_openlane,
+                                                       planned_splits, record_styles)
+    options = dict(seed=args.seed, image_size=args.image_size, scene_config=train_configs,
+                   val_split=args.split_name, val_scene_config=config)
     styles = {'training': args.train_style or args.style} if args.num_train else {}
     if args.num_val:
         styles[args.split_name] = args.style
+    try:
+        if check_root(args.out_dir, planned_splits(args.num_train, args.num_val, **options),
+                      styles):
+            print(f'{args.out_dir} already holds this set ({", ".join(styles)}): nothing to do')
+            return
+    except ExistingSetError as error:
+        if not args.overwrite:
+            raise SystemExit(f'create_synthetic_openlane.py: {error}; choose another --out-dir '
+                             'or pass --overwrite to empty it first')
+        empty_root(args.out_dir)
+    generate_synthetic_openlane(args.out_dir, args.num_train, args.num_val,
+                                workers=args.workers, **options)
     record_styles(args.out_dir, styles)
+
+
+def empty_root(root: str) -> None:
+    """Remove everything in ``root`` (``--overwrite``)."""
+    names = sorted(os.listdir(root))
+    for name in names:
+        path = osp.join(root, name)
+        if osp.isdir(path) and not osp.islink(path):
+            shutil.rmtree(path)
+        else:
+            os.remove(path)
+    print(f'--overwrite: emptied {root} ({len(names)} entries: {", ".join(names)})')
 
 
 if __name__ == '__main__':

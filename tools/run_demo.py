@@ -101,7 +101,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         parser.error('--calibration-iters must be >= 1')
     if args.num_shifted is None:
         args.num_shifted = args.num_val
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import style_mixture
+    from projects.HSDF_Lane.synthetic_openlane import style_mixture
     try:
         style_mixture(args.train_style)
     except ValueError as error:
@@ -115,9 +115,9 @@ def parse_args(argv=None) -> argparse.Namespace:
 def ensure_dataset(args: argparse.Namespace) -> None:
     """Generate the synthetic set unless both splits are already there, then the shifted
     validation split unless it is there (or ``--no-shifted``)."""
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (generate_synthetic_openlane,
-                                                                  record_styles, style_config,
-                                                                  style_mixture)
+    from projects.HSDF_Lane.synthetic_openlane import (generate_synthetic_openlane,
+                                                       record_styles, style_config,
+                                                       style_mixture)
     marker = osp.join(args.data_root, 'lane3d_1000', 'validation')
     if osp.isdir(marker) and osp.isdir(osp.join(args.data_root, 'lane3d_1000', 'training')):
         check_train_style(args.data_root, args.train_style)
@@ -147,8 +147,8 @@ def check_train_style(data_root: str, train_style: str) -> None:
     """Refuse an existing set whose training split has another style than ``--train-style``
     (its style record, ``styles.py:STYLE_RECORD``; a set without one was made with the
     default style)."""
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import (STYLE_RECORD,
-                                                                        recorded_styles)
+    from projects.HSDF_Lane.synthetic_openlane.styles import (STYLE_RECORD,
+                                                              recorded_styles)
     record = recorded_styles(data_root)
     found = record.get('training', 'default')
     if found != train_style:

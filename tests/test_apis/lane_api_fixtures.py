@@ -6,7 +6,7 @@ from pathlib import Path
 
 from mmengine.config import Config
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 from projects.HSDF_Lane.hsdf_lane.testing import tiny_model_cfg
 
 #: Network input of the tiny model (H, W) and its BEV grid (40 x 16 cells).

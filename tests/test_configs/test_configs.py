@@ -15,7 +15,7 @@ import pytest
 from mmengine.config import Config
 from mmengine.registry import init_default_scope
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 from projects.HSDF_Lane.hsdf_lane.registry import DATASETS, METRICS, MODELS
 
 REPO_ROOT = Path(__file__).resolve().parents[2]

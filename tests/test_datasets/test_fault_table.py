@@ -16,7 +16,7 @@ import pytest
 from mmengine.config import Config
 
 from projects.HSDF_Lane.hsdf_lane.datasets import LaneDataError, OpenLaneDataset
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEMO_CONFIG = REPO_ROOT / 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'

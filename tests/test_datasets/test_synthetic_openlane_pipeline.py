@@ -7,7 +7,7 @@ import torch
 
 from projects.HSDF_Lane.hsdf_lane.datasets import OpenLaneDataset
 from projects.HSDF_Lane.hsdf_lane.datasets.converters import create_openlane_infos
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 from projects.HSDF_Lane.hsdf_lane.datasets.transforms import (GenerateImageLaneTargets,
                                                               LoadLaneImageFromFile)
 from projects.HSDF_Lane.hsdf_lane.structures.bev_grid import BEVGrid

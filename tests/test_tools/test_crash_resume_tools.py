@@ -27,7 +27,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 from projects.HSDF_Lane.hsdf_lane.engine.mmengine_compat import load_local_checkpoint
 
 REPO_ROOT = Path(__file__).resolve().parents[2]

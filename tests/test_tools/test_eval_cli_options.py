@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 from projects.HSDF_Lane.hsdf_lane_core.evaluation import (OpenLaneInputError,
                                                           evaluate_openlane_dirs,
                                                           list_json_files, load_gt_frame,

@@ -90,8 +90,8 @@ def test_run_on_a_tiny_set_and_its_shifted_split(tmp_path, capsys):
     import torch
 
     from projects.HSDF_Lane.hsdf_lane.apis import init_lane_model
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (generate_synthetic_openlane,
-                                                                 style_config)
+    from projects.HSDF_Lane.synthetic_openlane import (generate_synthetic_openlane,
+                                                       style_config)
     root = tmp_path / 'data'
     generate_synthetic_openlane(str(root), 4, 4, seed=1, image_size=(192, 128), progress=False)
     generate_synthetic_openlane(str(root), 0, 2, seed=1, image_size=(192, 128), progress=False,

@@ -17,7 +17,7 @@ import pytest
 
 from projects.HSDF_Lane.hsdf_lane.datasets.lane_parsing import load_openlane_json
 from projects.HSDF_Lane.hsdf_lane.datasets.openlane_dataset import scan_openlane_annotations
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 from projects.HSDF_Lane.hsdf_lane.structures.bev_grid import BEVGrid
 from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import openlane_lane_to_ground
 

@@ -66,8 +66,8 @@ def test_fixed_schedule_is_applied_as_a_plan_would_be(capsys, tmp_path):
     with pytest.raises(SystemExit):
         run_demo.parse_args(['--schedule', '5x171', '--time-budget', '15m'])
     assert '--schedule and --time-budget exclude each other' in capsys.readouterr().err
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (SyntheticSceneConfig,
-                                                                 generate_synthetic_openlane)
+    from projects.HSDF_Lane.synthetic_openlane import (SyntheticSceneConfig,
+                                                       generate_synthetic_openlane)
     generate_synthetic_openlane(str(tmp_path), 20, 0, image_size=(96, 64), progress=False,
                                 scene_config=SyntheticSceneConfig(frames_per_segment=4))
     def load():

@@ -14,8 +14,8 @@ sys.path.insert(0, str(REPO_ROOT / 'tools'))
 sys.path.insert(0, str(REPO_ROOT / 'tools' / 'analysis_tools'))
 import style_factors as tool  # noqa: E402
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import (  # noqa: E402
-    SCENE_STYLES, SHIFTED_FACTORS)
+from projects.HSDF_Lane.synthetic_openlane.styles import (  # noqa: E402
+                                                          SCENE_STYLES, SHIFTED_FACTORS)
 
 DEMO = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 
@@ -44,7 +44,7 @@ def test_run_on_the_validation_split_and_its_camera_split(tmp_path, capsys):
 
     from projects.HSDF_Lane.hsdf_lane.apis import init_lane_model
     from projects.HSDF_Lane.hsdf_lane.datasets.openlane_dataset import OpenLaneDataset
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+    from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
     root = tmp_path / 'data'
     generate_synthetic_openlane(str(root), 0, 2, seed=0, image_size=(192, 128), progress=False)
     torch.manual_seed(0)

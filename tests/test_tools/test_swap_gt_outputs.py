@@ -13,7 +13,7 @@ from mmengine.registry import init_default_scope
 from mmengine.runner import save_checkpoint
 from mmengine.structures import PixelData
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 from projects.HSDF_Lane.hsdf_lane.registry import MODELS
 from projects.HSDF_Lane.hsdf_lane.structures import LaneDataSample
 

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'

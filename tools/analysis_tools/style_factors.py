@@ -52,8 +52,8 @@ COLUMNS = (('F1', 'F1', '{:.3f}'), ('recall', 'recall', '{:.3f}'),
 def factor_overrides() -> dict:
     """name -> the scene-config overrides of its split (None: the validation split as it is),
     in the printed order."""
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import (SCENE_STYLES,
-                                                                        SHIFTED_FACTORS)
+    from projects.HSDF_Lane.synthetic_openlane.styles import (SCENE_STYLES,
+                                                              SHIFTED_FACTORS)
     splits = {VALIDATION: None}
     splits.update(SHIFTED_FACTORS)
     splits[IMAGE_SIZE] = {}
@@ -89,9 +89,9 @@ def parse_args(argv=None) -> argparse.Namespace:
 def ensure_split(data_root: str, name: str, overrides: dict, args: argparse.Namespace) -> str:
     """Generate the split of factor ``name`` unless the data root holds it, made the same way
     (its entry in :data:`RECORD`; another one is refused). Returns the split's name."""
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (SyntheticSceneConfig,
-                                                                  apply_overrides,
-                                                                  generate_synthetic_openlane)
+    from projects.HSDF_Lane.synthetic_openlane import (SyntheticSceneConfig,
+                                                       apply_overrides,
+                                                       generate_synthetic_openlane)
     split = SPLIT_PREFIX + name
     size = args.shifted_image_size if name == IMAGE_SIZE else args.image_size
     made = dict(frames=args.num_frames, image_size=list(size), seed=args.seed,

@@ -41,7 +41,7 @@ Maps = Dict[str, np.ndarray]
 
 def synthetic_maps(bev_grid: dict, frames: int, seed: int) -> List[Maps]:
     """Model-like maps from the GT of ``frames`` synthetic frames (see the module doc)."""
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+    from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
     from projects.HSDF_Lane.hsdf_lane.registry import DATASETS, TRANSFORMS
     rng = np.random.default_rng(seed)
     targets = TRANSFORMS.build(dict(type='GenerateBEVLaneTargets', bev_grid=bev_grid))

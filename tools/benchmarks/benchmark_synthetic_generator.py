@@ -32,7 +32,7 @@ def main() -> None:
         os.environ[name] = '1'  # before NumPy is imported
     import cv2
 
-    from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+    from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
     cv2.setNumThreads(1)
     width, height = args.image_size
     print(f'synthetic OpenLane generator, {width}x{height}, {args.num_frames} frames per run, '

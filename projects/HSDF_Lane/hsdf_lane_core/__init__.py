@@ -7,7 +7,7 @@ of a second. The mmdet3d plugin :mod:`projects.HSDF_Lane.hsdf_lane` builds on th
 importing *it* registers the models and pulls in torch, mmengine and mmdet3d, while
 importing this package (or any module in it) pulls in none of them. See ``docs/evaluation.md``.
 
-This ``__init__`` deliberately imports nothing: ``camera_frames``, ``input_errors``,
+This ``__init__`` deliberately imports nothing: ``bev_grid``, ``camera_frames``, ``input_errors``,
 ``openlane_annotation`` (the OpenLane JSON field rules), ``apollo_jsonl`` (the Gen-LaneNet
 JSONL reader) and ``evaluation`` are imported by name; the datasets of the plugin use the same
 rules and reader as the evaluation.

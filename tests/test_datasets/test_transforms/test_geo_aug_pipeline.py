@@ -7,7 +7,7 @@ import pytest
 from mmcv.transforms import Compose
 
 from projects.HSDF_Lane.hsdf_lane.datasets import OpenLaneDataset
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 from projects.HSDF_Lane.hsdf_lane.registry import TRANSFORMS
 from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import project_to_image
 

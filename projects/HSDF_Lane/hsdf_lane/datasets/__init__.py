@@ -1,5 +1,4 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-from . import synthetic
 from .apollo_dataset import ApolloLaneDataset
 from .base_lane_dataset import BaseLaneDataset
 from .lane_parsing import LaneDataError
@@ -10,5 +9,5 @@ from .transforms import (GenerateBEVLaneTargets, GenerateImageLaneTargets, LaneP
 __all__ = [
     'ApolloLaneDataset', 'BaseLaneDataset', 'GenerateBEVLaneTargets', 'GenerateImageLaneTargets',
     'LaneDataError', 'LanePhotoMetricAug', 'LaneResize', 'LoadLaneHeightMap',
-    'LoadLaneImageFromFile', 'OpenLaneDataset', 'PackLaneInputs', 'synthetic'
+    'LoadLaneImageFromFile', 'OpenLaneDataset', 'PackLaneInputs'
 ]

@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 
 from projects.HSDF_Lane.hsdf_lane.datasets.openlane_dataset import OpenLaneDataset
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (SCENE_STYLES, SyntheticSceneConfig,
-                                                             generate_synthetic_openlane,
-                                                             sample_segment, split_code,
-                                                             style_config)
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import SAMPLER_GRADE_LIMIT
+from projects.HSDF_Lane.synthetic_openlane import (SCENE_STYLES, SyntheticSceneConfig,
+                                                   generate_synthetic_openlane,
+                                                   sample_segment, split_code,
+                                                   style_config)
+from projects.HSDF_Lane.synthetic_openlane.styles import SAMPLER_GRADE_LIMIT
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__)))))
+REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 SPLIT = 'validation_shifted'
 SIZE = (128, 96)
 

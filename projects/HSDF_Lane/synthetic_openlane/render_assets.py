@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Per-segment render assets: surface textures, cast shadows, sky and sensor noise.
+"""Step 4c, render assets: a segment's surface textures, cast shadows, sky and sensor noise.
 
 Assets are drawn from the segment's own generator (seed words ``seed_key + (2,)``) and cached on
 the :class:`SegmentScene`, so every frame of a segment shares them and the result does not depend
@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from .scene_config import SyntheticSceneConfig
-from .scene_sampler import SegmentScene
+from .segment_sampling import SegmentScene
 
 FINE_TEXELS_PER_METRE = 40.0
 FINE_SIZE = 256

@@ -1,11 +1,13 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Lane-line layouts: which lines a road carries, their paint and their lateral offsets.
+"""Step 1b, the road's cross-section: lane lines, their paint and offsets, then the road surface.
 
 A layout is built across the road from left to right in road coordinates (``d`` left positive).
 Two families are sampled: a divided carriageway (yellow left edge, white separators, white right
 edge, optional curbs) and a two-way road (opposing lanes left of a yellow centre line). Merge and
 split events shift the edge lines and curbs by one lane width over a taper and start or end a
-separator line, so lanes appear or disappear.
+separator line, so lanes appear or disappear. The bank, crown and side terrain that complete the
+road surface (:class:`RoadModel`) are drawn after the layout, on the alignment's tables
+(:func:`build_road`).
 
 Category ids are OpenLane's (docs/data_preparation.md, "OpenLane").
 """
@@ -13,6 +15,10 @@ from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Tuple
 
 import numpy as np
+
+from .road_model import RoadModel, RoadProfile
+from .road_sampling import TABLE_START, RoadAlignment
+from .scene_config import SyntheticSceneConfig
 
 #: Stripe pattern per OpenLane category: (number of stripes, left dashed, right dashed, colour).
 CATEGORY_PAINT: Dict[int, Tuple[int, bool, bool, str]] = {
@@ -81,6 +87,12 @@ class LaneLineSpec:
             return [(0.0, left_dashed)]
         half = 0.5 * (self.stripe_gap + self.stripe_width)
         return [(half, left_dashed), (-half, right_dashed)]
+
+    def offset_at(self, road: RoadModel, s: np.ndarray) -> np.ndarray:
+        """Lateral offset of the line at arc lengths ``s`` (constant lines skip the lookup)."""
+        if self.offset[0] == self.offset[-1] and np.ptp(self.offset) == 0.0:
+            return np.full(np.shape(s), self.offset[0], dtype=np.float64)
+        return road.sample(self.offset, s)
 
     def total_half_width(self) -> float:
         """Half of the painted width across all stripes (m)."""
@@ -324,3 +336,54 @@ def build_layout(rng: np.random.Generator, s_grid: np.ndarray, cfg,
                       lane_centres=np.repeat(centres[:, None], n, axis=1),
                       divided=divided,
                       events=events)
+
+
+def road_cross_section(rng: np.random.Generator, cfg: SyntheticSceneConfig,
+                       alignment: RoadAlignment, layout: LaneLayout) -> RoadProfile:
+    """Bank, crown and side terrain around a sampled alignment, for its lane layout.
+
+    Args:
+        rng (np.random.Generator): the segment's generator.
+        cfg (SyntheticSceneConfig): ranges.
+        alignment (RoadAlignment): the curvature, grade and unevenness tables.
+        layout (LaneLayout): the lane layout (corridor and divided/two-way).
+
+    Returns:
+        RoadProfile: the road's tables.
+    """
+    divided = layout.divided
+    gain = rng.uniform(*cfg.bank_gain_range)
+    cross_fall = rng.uniform(*cfg.cross_fall_range) if divided else 0.0
+    bank = np.clip(cross_fall - gain * alignment.curvature, -cfg.max_bank, cfg.max_bank)
+    crown = (rng.uniform(*cfg.divided_crown_range)
+             if divided else rng.uniform(*cfg.two_way_crown_range))
+    return RoadProfile(s_start=TABLE_START,
+                       step=alignment.step,
+                       curvature=alignment.curvature,
+                       grade=alignment.grade,
+                       unevenness=alignment.unevenness,
+                       bank=bank,
+                       crown=crown,
+                       corridor_left=layout.corridor_left,
+                       corridor_right=layout.corridor_right,
+                       side_slope_left=rng.uniform(*cfg.side_slope_range),
+                       side_slope_right=rng.uniform(*cfg.side_slope_range),
+                       side_rise_limit=rng.uniform(*cfg.side_rise_limit_range))
+
+
+def build_road(rng: np.random.Generator, cfg: SyntheticSceneConfig, alignment: RoadAlignment,
+               travel: float) -> Tuple[RoadModel, LaneLayout]:
+    """The lane layout on the alignment's grid, then the road surface around it.
+
+    Args:
+        rng (np.random.Generator): the segment's generator.
+        cfg (SyntheticSceneConfig): ranges.
+        alignment (RoadAlignment): from ``road_sampling.sample_alignment``.
+        travel (float): distance the ego car drives over the segment (m); a merge or split
+            happens where the drive sees it.
+
+    Returns:
+        tuple[RoadModel, LaneLayout]: the road surface and its lines.
+    """
+    layout = build_layout(rng, alignment.s_grid, cfg, (0.3 * travel + 15.0, travel + 60.0))
+    return RoadModel(road_cross_section(rng, cfg, alignment, layout)), layout

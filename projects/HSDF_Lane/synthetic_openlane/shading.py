@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Shading of the ray-cast surface: materials, paint, light, weather, sky and sensor.
+"""Step 4d, shading: the ray-cast surface's materials, paint, light, weather, sky and sensor.
 
 Works on the :class:`SurfaceBuffers` of one frame. Surfaces are chosen by the lateral offset
 (asphalt between the paved edges, concrete sidewalks behind curbs, verge beyond), textured by a
@@ -8,16 +8,18 @@ from frame to frame), lit by the sun (slope shading and cast shadows) or at nigh
 and street lights (paint is retro-reflective), dimmed by atmospheric extinction, and finished with
 sky, distant hills, rain streaks and sensor noise.
 """
-from typing import List
+from typing import Dict, List
 
 import cv2
 import numpy as np
 
 from .frame_geometry import FrameGeometry
-from .renderer import SurfaceBuffers
-from .scene_sampler import SegmentScene
-from .textures import (COARSE_LATERAL_RANGE, COARSE_LATERAL_RESOLUTION, FINE_SIZE,
-                       FINE_TEXELS_PER_METRE, HILL_SAMPLES, NOISE_MARGIN, segment_assets)
+from .ray_casting import SurfaceBuffers
+from .render_assets import (COARSE_LATERAL_RANGE, COARSE_LATERAL_RESOLUTION, FINE_SIZE,
+                            FINE_TEXELS_PER_METRE, HILL_SAMPLES, NOISE_MARGIN)
+from .segment_sampling import SegmentScene
+
+Assets = Dict[str, np.ndarray]
 
 
 def _edge(scene: SegmentScene, table: np.ndarray, station: np.ndarray):
@@ -40,14 +42,14 @@ def _fold(texel: np.ndarray) -> np.ndarray:
     return texel - np.float32(FINE_SIZE) * np.floor(texel * np.float32(1.0 / FINE_SIZE))
 
 
-def _hills(scene: SegmentScene, geom: FrameGeometry, horizon: np.ndarray) -> np.ndarray:
+def _hills(scene: SegmentScene, geom: FrameGeometry, horizon: np.ndarray,
+           profile: np.ndarray) -> np.ndarray:
     """(W,) row of the distant skyline per column."""
     intrinsic = geom.intrinsic
     width = scene.image_size[0]
     forward = geom.vehicle_to_map[:3, 0]
     azimuth = np.arctan2(forward[1], forward[0]) - np.arctan(
         (np.arange(width) - intrinsic[0, 2]) / intrinsic[0, 0])
-    profile = segment_assets(scene)['hills']
     index = (np.mod(azimuth, 2 * np.pi) / (2 * np.pi) * HILL_SAMPLES).astype(np.int64)
     return horizon - intrinsic[1, 1] * profile[index % HILL_SAMPLES]
 
@@ -74,14 +76,13 @@ def _light(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
 
 
 def _background(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
-                noise: np.ndarray):
+                noise: np.ndarray, assets: Assets):
     """Sky and distant hills (float32, with noise) for rows ``first .. last - 1``.
 
     Rows above ``first`` are plain sky; rows from ``last`` down are all road surface.
     """
-    assets = segment_assets(scene)
     height = scene.image_size[1]
-    hills = _hills(scene, geom, buffers.horizon)
+    hills = _hills(scene, geom, buffers.horizon, assets['hills'])
     first = int(np.clip(np.floor(min(hills.min(), buffers.top)), 0, height))
     sky_rows = np.flatnonzero(buffers.sky.any(axis=1))
     last = buffers.top + (int(sky_rows[-1]) + 1 if len(sky_rows) else 0)
@@ -119,9 +120,9 @@ def _surface_masks(scene: SegmentScene, buffers: SurfaceBuffers, inverse_fp: np.
     return asphalt, concrete
 
 
-def _road_textures(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers):
+def _road_textures(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
+                   assets: Assets):
     """(Hr, W) fine grain and (Hr, W, 2) coarse raster (albedo, shadow) at the pixels."""
-    assets = segment_assets(scene)
     station, offset = buffers.station, buffers.offset
     # Texture coordinates measured from a whole number of tiles near the camera keep the
     # grain fixed to the road; folding them into one tile keeps cv2.remap on its fast path.
@@ -140,7 +141,8 @@ def _road_textures(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuf
     return grain, coarse
 
 
-def _surface_colour(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers) -> dict:
+def _surface_colour(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
+                    assets: Assets) -> dict:
     """Lit, fogged colour of the bare surface and what the paint pass needs.
 
     Returns:
@@ -150,7 +152,7 @@ def _surface_colour(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBu
     depth = buffers.depth
     inverse_fp = np.float32(geom.intrinsic[0, 0]) / depth
     asphalt, concrete = _surface_masks(scene, buffers, inverse_fp)
-    grain, coarse = _road_textures(scene, geom, buffers)
+    grain, coarse = _road_textures(scene, geom, buffers, assets)
     strength = materials['texture_strength'] * (1.0 + 1.5 * (1.0 - asphalt - concrete))
     luminance = 1.0 + strength * grain * np.exp(depth * np.float32(-1.0 / 30.0)) + coarse[..., 0]
     light = _light(scene, geom, buffers, coarse[..., 1])
@@ -197,14 +199,13 @@ def _paint(scene: SegmentScene, surface: dict, layers: List[dict]) -> None:
 
 
 def _compose(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
-             colour: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+             colour: np.ndarray, assets: Assets, rng: np.random.Generator) -> np.ndarray:
     """Sensor noise, sky and hills above the road; returns the (H, W, 3) uint8 image."""
-    assets = segment_assets(scene)
     width, height = scene.image_size
     top = buffers.top
     oy, ox = (int(v) for v in rng.integers(0, NOISE_MARGIN, 2))
     noise = assets['noise'][oy:oy + height, ox:ox + width]
-    background, first, last = _background(scene, geom, buffers, noise)
+    background, first, last = _background(scene, geom, buffers, noise, assets)
     colour += noise[top:]
     overlap = max(last - top, 0)
     np.copyto(colour[:overlap], background[top - first:], where=buffers.sky[:overlap, :, None])
@@ -219,22 +220,24 @@ def _compose(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
 
 
 def shade_frame(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
-                layers: List[dict], rng: np.random.Generator) -> np.ndarray:
+                layers: List[dict], assets: Assets, rng: np.random.Generator) -> np.ndarray:
     """Colour image of one frame: surface, paint, sky and noise, then rain and blur.
 
     Args:
         scene (SegmentScene): the segment.
         geom (FrameGeometry): the frame's poses.
         buffers (SurfaceBuffers): the ray-cast surface.
-        layers (list[dict]): paint coverage from :func:`markings.paint_layers`.
+        layers (list[dict]): paint coverage from :func:`paint_coverage.paint_layers`.
+        assets (dict): the segment's render assets (:func:`render_assets.segment_assets`; the
+            composed sky is cached in it).
         rng (np.random.Generator): the frame's generator (noise offsets, rain).
 
     Returns:
         np.ndarray: (H, W, 3) uint8 BGR image.
     """
-    surface = _surface_colour(scene, geom, buffers)
+    surface = _surface_colour(scene, geom, buffers, assets)
     _paint(scene, surface, layers)
-    image = _compose(scene, geom, buffers, surface['colour'], rng)
+    image = _compose(scene, geom, buffers, surface['colour'], assets, rng)
     weather = scene.weather
     if weather.kind == 'rain':
         _rain_streaks(image, rng, weather, scene.config)

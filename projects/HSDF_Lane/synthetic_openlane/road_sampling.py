@@ -1,17 +1,66 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Random road alignments: curvature and grade along the road, unevenness and cross-section.
+"""Step 1a, the road's alignment: curvature and grade along the road, and its unevenness.
 
-Each function draws from the segment's generator in a fixed order (the order is part of the
+The segment sampler (``segment_sampling.py``) calls :func:`sample_alignment` first; the lane
+layout and the cross-section (``lane_layout.py``) are drawn on its ``s`` grid next. Each
+function draws from the segment's generator in a fixed order (the order is part of the
 dataset's definition: changing it changes every generated frame). All ranges come from
 :class:`SyntheticSceneConfig`.
 """
+from dataclasses import dataclass
 from typing import Tuple
 
 import numpy as np
 
-from .lane_layout import LaneLayout
-from .road_model import RoadProfile
 from .scene_config import SyntheticSceneConfig
+
+#: spacing of the road tables (m)
+TABLE_STEP = 0.5
+#: the tables start this far behind the segment's first frame (m)
+TABLE_START = -80.0
+
+
+@dataclass
+class RoadAlignment:
+    """The horizontal and vertical alignment of a segment's road on a uniform ``s`` grid.
+
+    Args:
+        s_grid (np.ndarray): (n,) arc lengths of the tables, ``TABLE_STEP`` apart.
+        curvature (np.ndarray): (n,) signed horizontal curvature (1/m, left turns positive).
+        grade (np.ndarray): (n,) longitudinal grade dz/ds.
+        unevenness (np.ndarray): (n,) small height offsets along the road (m).
+    """
+
+    s_grid: np.ndarray
+    curvature: np.ndarray
+    grade: np.ndarray
+    unevenness: np.ndarray
+
+    @property
+    def step(self) -> float:
+        """Spacing of the tables (m)."""
+        return TABLE_STEP
+
+
+def sample_alignment(rng: np.random.Generator, cfg: SyntheticSceneConfig,
+                     travel: float) -> RoadAlignment:
+    """Curvature, grade and unevenness on tables long enough for a drive of ``travel`` metres.
+
+    Args:
+        rng (np.random.Generator): the segment's generator.
+        cfg (SyntheticSceneConfig): the ranges.
+        travel (float): distance the ego car drives over the segment (m).
+
+    Returns:
+        RoadAlignment: the tables.
+    """
+    s_low, s_high = TABLE_START, travel + cfg.render_range * 1.5 + 100.0
+    s_grid = s_low + TABLE_STEP * np.arange(int(np.ceil((s_high - s_low) / TABLE_STEP)) + 1)
+    knots_s, knots_k = curvature_knots(rng, cfg, s_low, s_high)
+    curvature = np.interp(s_grid, knots_s, knots_k)
+    knots_s, knots_g = grade_knots(rng, cfg, s_low, s_high)
+    grade = np.interp(s_grid, knots_s, knots_g)
+    return RoadAlignment(s_grid, curvature, grade, unevenness(rng, cfg, s_grid))
 
 
 def curvature_knots(rng: np.random.Generator, cfg: SyntheticSceneConfig, s_low: float,
@@ -91,40 +140,3 @@ def unevenness(rng: np.random.Generator, cfg: SyntheticSceneConfig,
     high = [cfg.unevenness_amplitude_range[1], cfg.unevenness_wavelength_range[1], 2 * np.pi]
     waves = rng.uniform(low, high, (3, 3))
     return sum(a * np.sin(2 * np.pi * s_grid / w + p) for a, w, p in waves)
-
-
-def road_profile(rng: np.random.Generator, cfg: SyntheticSceneConfig, s_low: float, step: float,
-                 alignment: Tuple[np.ndarray, np.ndarray, np.ndarray],
-                 layout: LaneLayout) -> RoadProfile:
-    """Cross-section (bank, crown, side terrain) around a sampled alignment.
-
-    Args:
-        rng (np.random.Generator): the segment's generator.
-        cfg (SyntheticSceneConfig): ranges.
-        s_low (float): station of the first table entry.
-        step (float): table spacing (m).
-        alignment (tuple): (n,) curvature, grade and unevenness tables.
-        layout (LaneLayout): the lane layout (corridor and divided/two-way).
-
-    Returns:
-        RoadProfile: the road's tables.
-    """
-    curvature, grade, bumps = alignment
-    divided = layout.divided
-    gain = rng.uniform(*cfg.bank_gain_range)
-    cross_fall = rng.uniform(*cfg.cross_fall_range) if divided else 0.0
-    bank = np.clip(cross_fall - gain * curvature, -cfg.max_bank, cfg.max_bank)
-    crown = (rng.uniform(*cfg.divided_crown_range)
-             if divided else rng.uniform(*cfg.two_way_crown_range))
-    return RoadProfile(s_start=s_low,
-                       step=step,
-                       curvature=curvature,
-                       grade=grade,
-                       unevenness=bumps,
-                       bank=bank,
-                       crown=crown,
-                       corridor_left=layout.corridor_left,
-                       corridor_right=layout.corridor_right,
-                       side_slope_left=rng.uniform(*cfg.side_slope_range),
-                       side_slope_right=rng.uniform(*cfg.side_slope_range),
-                       side_rise_limit=rng.uniform(*cfg.side_rise_limit_range))

@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""OpenLane annotations of a synthetic frame: dense 3D lanes, visibility, uv and the JSON.
+"""Step 3, annotations: a frame's dense 3D lanes, visibility, uv, timestamp and OpenLane JSON.
 
 Lanes are sampled densely along the road (``lane_point_spacing``, 0.75 m by default) from just
 ahead of the camera to ``lane_max_range``, on the road surface. A point is *visible* as in
@@ -12,15 +12,14 @@ The JSON holds only OpenLane keys; the generator's own ground-frame lanes are re
 it (:class:`FrameLane`) for in-process checks.
 """
 from dataclasses import dataclass
-from typing import List
+from typing import List, Tuple
 
 import numpy as np
 
-from ...structures.camera_frames import project_to_image
+from ..hsdf_lane_core.camera_frames import project_to_image
 from .frame_geometry import FrameGeometry
 from .lane_layout import LaneLineSpec
-from .markings import line_offsets
-from .scene_sampler import SegmentScene
+from .segment_sampling import SegmentScene
 
 #: Ray-march samples between the camera and a lane point (fractions of the segment).
 MARCH_STEPS = np.linspace(0.03, 0.975, 24)
@@ -49,14 +48,6 @@ class FrameLane:
     visibility: np.ndarray
     uv: np.ndarray
     attribute: int = 0
-
-
-def camera_station(scene: SegmentScene, geom: FrameGeometry) -> float:
-    """Arc length of the road point below the camera."""
-    position = geom.camera_position
-    s, _ = scene.road.world_to_road(position[:1], position[1:2],
-                                    np.array([geom.station + scene.extrinsic[0, 3]]))
-    return float(s[0])
 
 
 def occluded_by_surface(scene: SegmentScene, geom: FrameGeometry, points: np.ndarray,
@@ -92,7 +83,7 @@ def _assign_attributes(lanes: List[FrameLane], scene: SegmentScene, geom: FrameG
         line = lane.line
         if line.is_curb or not line.s_begin <= station + 5.0 <= line.s_end:
             continue
-        lateral = float(line_offsets(scene, line, np.array([station]))[0]) - geom.lateral
+        lateral = float(line.offset_at(scene.road, np.array([station]))[0]) - geom.lateral
         (left if lateral > 0 else right).append((abs(lateral), lane))
     for group, codes in ((left, (2, 1)), (right, (3, 4))):
         group.sort(key=lambda item: item[0])
@@ -112,7 +103,7 @@ def frame_lanes(scene: SegmentScene, geom: FrameGeometry) -> List[FrameLane]:
     """
     cfg = scene.config
     width, height = scene.image_size
-    station = camera_station(scene, geom)
+    station = geom.camera_station
     lanes = []
     for line in scene.layout.lines:
         start = max(line.s_begin, station + 1.0)
@@ -120,7 +111,7 @@ def frame_lanes(scene: SegmentScene, geom: FrameGeometry) -> List[FrameLane]:
         if stop - start < cfg.lane_point_spacing:
             continue
         stations = np.arange(start, stop, cfg.lane_point_spacing)
-        points = scene.road.road_to_world(stations, line_offsets(scene, line, stations))
+        points = scene.road.road_to_world(stations, line.offset_at(scene.road, stations))
         ground = geom.map_to_ground(points)
         uv, depth = project_to_image(ground, geom.intrinsic, geom.ground2cam)
         visible = ((depth > 0.1) & (uv[:, 0] >= 0) & (uv[:, 0] <= width - 1) & (uv[:, 1] >= 0) &
@@ -171,3 +162,29 @@ def openlane_json(scene: SegmentScene, geom: FrameGeometry, lanes: List[FrameLan
                 pose=_matrix(geom.pose, 9),
                 lane_lines=lane_lines,
                 file_path=file_path)
+
+
+def frame_timestamp(scene: SegmentScene, frame_index: int) -> str:
+    """OpenLane-style timestamp (18 digits, units of 1e-8 s) of a frame, with capture jitter."""
+    step = int(round(scene.config.frame_interval * 1e8))
+    jitter = int(
+        np.random.default_rng(scene.seed_key + (4, int(frame_index))).integers(
+            -step // 50, step // 50 + 1))
+    return str(scene.base_timestamp + frame_index * step + jitter)
+
+
+def annotate_frame(scene: SegmentScene, geom: FrameGeometry) -> Tuple[List[FrameLane], str, dict]:
+    """The frame's lanes, timestamp and OpenLane JSON.
+
+    Args:
+        scene (SegmentScene): the segment.
+        geom (FrameGeometry): the frame's poses.
+
+    Returns:
+        tuple: the lanes (:func:`frame_lanes`), the timestamp (the files' stem) and the JSON
+        content (:func:`openlane_json`, ``file_path`` ``<split>/<segment>/<timestamp>.jpg``).
+    """
+    lanes = frame_lanes(scene, geom)
+    timestamp = frame_timestamp(scene, geom.frame_index)
+    file_path = f'{scene.split}/{scene.name}/{timestamp}.jpg'
+    return lanes, timestamp, openlane_json(scene, geom, lanes, file_path)

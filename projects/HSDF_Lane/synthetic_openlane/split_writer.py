@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Synthetic OpenLane-format dataset generator: orchestration, files and workers.
+"""Step 7, writing a split: the frames' files, the frame and scenario lists, the workers.
 
 Output layout (OpenLane's, plus the HSDF-Lane height maps; docs/data_preparation.md)::
 
@@ -24,106 +24,21 @@ import multiprocessing
 import os
 import os.path as osp
 import time
-from dataclasses import dataclass
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import cv2
 import numpy as np
-from mmengine.logging import print_log
 
-from ..progress import finish_progress, make_progress
-from .annotations import FrameLane, camera_station, frame_lanes, openlane_json
-from .frame_geometry import FrameGeometry, frame_geometry
-from .heightmap import compute_height_map
-from .markings import paint_layers
-from .renderer import SurfaceBuffers, cast_surface
-from .scenarios import SCENARIO_NAMES, ScenarioThresholds, scenario_flags
+from .frame import SyntheticFrame, render_frame
+from .scenarios import SCENARIO_NAMES, ScenarioThresholds
 from .scene_config import SyntheticSceneConfig
-from .scene_sampler import SegmentScene, sample_segment, split_code
-from .shading import shade_frame
+from .segment_sampling import sample_segment, split_code
+from .set_record import record_splits, split_entry
 
 SPLITS = ('training', 'validation')
 #: one scene config, or a mixture of them (segment i drawn with config i mod n)
 SceneConfigs = Union[SyntheticSceneConfig, Sequence[SyntheticSceneConfig]]
 JPEG_QUALITY = 90
-
-
-@dataclass
-class SyntheticFrame:
-    """One rendered frame, kept in memory (the files hold the same content).
-
-    Args:
-        scene (SegmentScene): its segment.
-        geom (FrameGeometry): poses and camera.
-        buffers (SurfaceBuffers): the ray-cast surface (per-pixel road coordinates and depth).
-        lanes (list[FrameLane]): lanes, including the generator's own ground-frame points.
-        image (np.ndarray): (H, W, 3) uint8 BGR image.
-        height_map (np.ndarray): (2, H_bev, W_bev) float32.
-        annotation (dict): the OpenLane JSON content.
-        timestamp (str): the frame's timestamp (file stem).
-        scenarios (dict[str, bool]): scenario flags.
-    """
-
-    scene: SegmentScene
-    geom: FrameGeometry
-    buffers: SurfaceBuffers
-    lanes: List[FrameLane]
-    image: np.ndarray
-    height_map: np.ndarray
-    annotation: dict
-    timestamp: str
-    scenarios: Dict[str, bool]
-
-    @property
-    def file_path(self) -> str:
-        """``<split>/<segment>/<timestamp>.jpg``, the OpenLane join key."""
-        return self.annotation['file_path']
-
-
-def frame_timestamp(scene: SegmentScene, frame_index: int) -> str:
-    """OpenLane-style timestamp (18 digits, units of 1e-8 s) of a frame, with capture jitter."""
-    step = int(round(scene.config.frame_interval * 1e8))
-    jitter = int(
-        np.random.default_rng(scene.seed_key + (4, int(frame_index))).integers(
-            -step // 50, step // 50 + 1))
-    return str(scene.base_timestamp + frame_index * step + jitter)
-
-
-def render_frame(scene: SegmentScene,
-                 frame_index: int,
-                 bev_grid: Optional[Mapping] = None,
-                 thresholds: Optional[ScenarioThresholds] = None) -> SyntheticFrame:
-    """Render and annotate one frame in memory.
-
-    Args:
-        scene (SegmentScene): the segment.
-        frame_index (int): frame index within the segment.
-        bev_grid (dict, optional): BEV grid of the height map; the paper grid when None.
-        thresholds (ScenarioThresholds, optional): scenario thresholds.
-
-    Returns:
-        SyntheticFrame: image, annotation, height map and the in-process extras.
-    """
-    geom = frame_geometry(scene, frame_index)
-    rng = np.random.default_rng(scene.seed_key + (3, int(frame_index)))
-    buffers = cast_surface(scene, geom)
-    layers = paint_layers(scene, geom, buffers, camera_station(scene, geom))
-    image = shade_frame(scene, geom, buffers, layers, rng)
-    lanes = frame_lanes(scene, geom)
-    height_map = compute_height_map(scene, geom, bev_grid)
-    timestamp = frame_timestamp(scene, frame_index)
-    file_path = f'{scene.split}/{scene.name}/{timestamp}.jpg'
-    annotation = openlane_json(scene, geom, lanes, file_path)
-    flags = scenario_flags(annotation, height_map, scene.weather.kind, thresholds, bev_grid)
-    return SyntheticFrame(scene=scene,
-                          geom=geom,
-                          buffers=buffers,
-                          lanes=lanes,
-                          image=image,
-                          height_map=height_map,
-                          annotation=annotation,
-                          timestamp=timestamp,
-                          scenarios=flags)
 
 
 def frame_paths(out_dir: str, split: str, segment: str, timestamp: str) -> Dict[str, str]:
@@ -203,6 +118,32 @@ def _check_arguments(num_train: int, num_val: int, image_size: Sequence[int],
     return int(image_size[0]), int(image_size[1])
 
 
+class LineProgress:
+    """Progress lines: ``synthetic frames: 450/900 (50%), 12.3 frames/s`` every tenth of the work.
+
+    Args:
+        total (int): number of frames.
+        name (str): what is counted, first words of each line.
+        steps (int): number of lines over the whole task. Defaults to 10.
+    """
+
+    def __init__(self, total: int, name: str = 'synthetic frames', steps: int = 10) -> None:
+        self.total, self.name, self.steps = int(total), name, max(int(steps), 1)
+        self.completed = self.reported = 0
+        self.start = time.perf_counter()
+
+    def update(self, count: int = 1) -> None:
+        """Count ``count`` more frames; print a line when another tenth is done."""
+        self.completed += count
+        reached = min(self.steps, self.completed * self.steps // max(self.total, 1))
+        if reached > self.reported:
+            self.reported = reached
+            rate = self.completed / max(time.perf_counter() - self.start, 1e-9)
+            print(f'{self.name}: {self.completed}/{self.total} '
+                  f'({100 * self.completed // max(self.total, 1)}%), {rate:.1f} frames/s',
+                  flush=True)
+
+
 def _run_tasks(tasks: List[Tuple], workers: int, bar) -> List[Tuple[str, Dict[str, bool]]]:
     """Run the segment tasks in this process (``workers=0``) or in a pool of processes."""
     results: List[Tuple[str, Dict[str, bool]]] = []
@@ -229,13 +170,35 @@ def _run_tasks(tasks: List[Tuple], workers: int, bar) -> List[Tuple[str, Dict[st
     return results
 
 
+def planned_splits(num_train: int,
+                   num_val: int,
+                   seed: int = 0,
+                   image_size: Sequence[int] = (960, 640),
+                   scene_config: Optional[SceneConfigs] = None,
+                   bev_grid: Optional[Mapping] = None,
+                   thresholds: Optional[ScenarioThresholds] = None,
+                   val_split: str = 'validation',
+                   val_scene_config: Optional[SceneConfigs] = None,
+                   val_seed_split: Optional[str] = None) -> Dict[str, dict]:
+    """The record entries (``set_record.split_entry``) of the splits that
+    :func:`generate_synthetic_openlane` writes with these arguments (those with frames)."""
+    train_configs = _config_mixture(scene_config, 'scene_config')
+    val_configs = (train_configs if val_scene_config is None else
+                   _config_mixture(val_scene_config, 'val_scene_config'))
+    return {
+        split: split_entry(count, seed, image_size, configs, seed_split, bev_grid, thresholds)
+        for split, seed_split, count, configs in ((SPLITS[0], None, num_train, train_configs),
+                                                  (val_split, val_seed_split, num_val,
+                                                   val_configs)) if count}
+
+
 def generate_synthetic_openlane(out_dir: str,
                                 num_train: int,
                                 num_val: int,
                                 seed: int = 0,
                                 image_size: Sequence[int] = (960, 640),
                                 workers: int = 0,
-                                scene_config: Optional[SyntheticSceneConfig] = None,
+                                scene_config: Optional[SceneConfigs] = None,
                                 bev_grid: Optional[Mapping] = None,
                                 thresholds: Optional[ScenarioThresholds] = None,
                                 progress: bool = True,
@@ -258,8 +221,7 @@ def generate_synthetic_openlane(out_dir: str,
             ``frames_per_segment``).
         bev_grid (dict, optional): BEV grid of the height maps; the paper grid when None.
         thresholds (ScenarioThresholds, optional): scenario thresholds.
-        progress (bool): show progress (a bar on a terminal, log lines otherwise).
-            Defaults to True.
+        progress (bool): print progress lines and a summary. Defaults to True.
         val_split (str): name of the validation split (module docstring). Defaults to
             ``'validation'``.
         val_scene_config (SyntheticSceneConfig | Sequence[SyntheticSceneConfig], optional):
@@ -273,6 +235,9 @@ def generate_synthetic_openlane(out_dir: str,
     Returns:
         dict: ``frames`` per split, ``scenarios`` (name -> count of validation frames),
         ``seconds`` and ``frames_per_second``.
+
+    The scenario and frame lists of the validation split are written when it has frames; each
+    split with frames gets its entry in the root's record (``set_record.py``), written last.
     """
     image_size = _check_arguments(num_train, num_val, image_size, workers)
     split_code(val_split)  # a valid split name
@@ -294,22 +259,25 @@ def generate_synthetic_openlane(out_dir: str,
     total = num_train + num_val
     os.makedirs(out_dir, exist_ok=True)
     start = time.perf_counter()
-    bar = make_progress(total, 'synthetic frames') if progress and total else None
+    bar = LineProgress(total) if progress and total else None
     results = _run_tasks(tasks, workers, bar)
-    finish_progress(bar)
     seconds = time.perf_counter() - start
-    counts = write_scenario_lists(out_dir, results, val_split)
-    write_split_list(out_dir, val_split, results)
+    counts = {}
+    if num_val:
+        counts = write_scenario_lists(out_dir, results, val_split)
+        write_split_list(out_dir, val_split, results)
+    record_splits(
+        out_dir,
+        planned_splits(num_train, num_val, seed, image_size, scene_config, bev_grid, thresholds,
+                       val_split, val_scene_config, val_seed_split))
     summary = dict(frames={SPLITS[0]: num_train, val_split: num_val},
                    scenarios=counts,
                    seconds=seconds,
                    frames_per_second=total / seconds if seconds > 0 else 0.0)
     if progress:
-        print_log(
-            f'synthetic OpenLane: {total} frames in {seconds:.1f} s '
-            f'({summary["frames_per_second"]:.1f} frames/s); {val_split} scenarios '
-            f'{counts}',
-            logger='current')
+        print(f'synthetic OpenLane: {total} frames in {seconds:.1f} s '
+              f'({summary["frames_per_second"]:.1f} frames/s); {val_split} scenarios {counts}',
+              flush=True)
     return summary
 
 

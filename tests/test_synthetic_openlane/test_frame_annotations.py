@@ -5,9 +5,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (RoadModel, SyntheticSceneConfig,
-                                                             render_frame, sample_segment)
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.lane_layout import CATEGORY_PAINT
+from projects.HSDF_Lane.synthetic_openlane import (RoadModel, SyntheticSceneConfig,
+                                                   render_frame, sample_segment)
+from projects.HSDF_Lane.synthetic_openlane.lane_layout import CATEGORY_PAINT
 from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import (openlane_ground2cam,
                                                                    openlane_lane_to_ground,
                                                                    project_to_image)

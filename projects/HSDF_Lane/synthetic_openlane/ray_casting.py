@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Vectorised ray casting of the road height field.
+"""Step 4a, ray casting: the road height field seen by each pixel, vectorised.
 
 Each image column ``u`` back-projects to a plane through the camera. Inside that plane the camera
 looks at the surface along lines of constant camera depth ``alpha`` (parallel to the camera's
@@ -23,9 +23,9 @@ from typing import Optional
 import cv2
 import numpy as np
 
-from ...structures.camera_frames import OPENCV_TO_WAYMO_CAM
+from ..hsdf_lane_core.camera_frames import OPENCV_TO_WAYMO_CAM
 from .frame_geometry import FrameGeometry
-from .scene_sampler import SegmentScene
+from .segment_sampling import SegmentScene
 
 #: Direction to the light in road coordinates (along s, along d, up), for slope shading.
 LIGHT_DIRECTION = np.array([0.35, 0.3, 0.89]) / np.linalg.norm([0.35, 0.3, 0.89])

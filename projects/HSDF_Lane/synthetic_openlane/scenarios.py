@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Scenario tags of synthetic frames (the OpenLane ``lane3d_1000/test/1000_<case>.txt`` lists).
+"""Step 6, scenario tags of a frame (the OpenLane ``lane3d_1000/test/1000_<case>.txt`` lists).
 
 Every condition is computed from the frame's own outputs (annotation, height map, weather), so
 a list names a frame only when the frame satisfies it:
@@ -21,8 +21,8 @@ from typing import Dict, Mapping, Optional, Tuple, Union
 
 import numpy as np
 
-from ...structures.bev_grid import BEVGrid
-from ...structures.camera_frames import openlane_lane_to_ground
+from ..hsdf_lane_core.bev_grid import BEVGrid
+from ..hsdf_lane_core.camera_frames import openlane_lane_to_ground
 from .lane_layout import CURB_CATEGORIES
 
 SCENARIO_NAMES = ('up_down', 'curve', 'night', 'extreme_weather', 'merge_split')

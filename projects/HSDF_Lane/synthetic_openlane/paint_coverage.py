@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Painted lines and curbs: which pixels they cover and by how much.
+"""Step 4b, paint coverage: which pixels the painted lines and curbs cover and by how much.
 
 Paint is a function of road coordinates: a stripe of width ``w`` centred ``o`` metres from its
 line covers the surface where ``|d - d_line(s) - o| < w / 2`` (and, when dashed, where
@@ -19,19 +19,12 @@ import numpy as np
 
 from .frame_geometry import FrameGeometry
 from .lane_layout import LaneLineSpec
-from .renderer import SurfaceBuffers
-from .scene_sampler import SegmentScene
+from .ray_casting import SurfaceBuffers
+from .segment_sampling import SegmentScene
 
 #: Distances ahead of the camera where ribbon outlines are sampled (m): dense near, sparse far.
 _RIBBON_DISTANCES = np.cumsum(np.concatenate([[0.3], np.full(40, 0.5), np.geomspace(0.6, 8.0, 80)]))
 CURB_FACE_WIDTH = 0.14
-
-
-def line_offsets(scene: SegmentScene, line: LaneLineSpec, s: np.ndarray) -> np.ndarray:
-    """Lateral offset of ``line`` at arc lengths ``s`` (constant lines skip the lookup)."""
-    if line.offset[0] == line.offset[-1] and np.ptp(line.offset) == 0.0:
-        return np.full(np.shape(s), line.offset[0], dtype=np.float64)
-    return scene.road.sample(line.offset, s)
 
 
 def _ribbon_polygons(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
@@ -47,7 +40,7 @@ def _ribbon_polygons(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceB
     distance = s - camera_station
     half = line.total_half_width() + (CURB_FACE_WIDTH if line.is_curb else 0.0)
     half = half + 2.5 * distance / focal + 0.03
-    centre = line_offsets(scene, line, s)
+    centre = line.offset_at(scene.road, s)
     points = scene.road.road_to_world(np.concatenate([s, s, s]),
                                       np.concatenate([centre + half, centre - half, centre]))
     camera = points @ geom.map_to_opencv[:3, :3].T + geom.map_to_opencv[:3, 3]
@@ -110,15 +103,14 @@ def _line_coverage(line, s: np.ndarray, rel: np.ndarray, lateral_fp: np.ndarray,
     return coverage
 
 
-def paint_layers(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffers,
-                 camera_station: float) -> List[dict]:
+def paint_layers(scene: SegmentScene, geom: FrameGeometry,
+                 buffers: SurfaceBuffers) -> List[dict]:
     """Coverage of every line's paint (and curb) on the pixels of the surface buffers.
 
     Args:
         scene (SegmentScene): the segment.
-        geom (FrameGeometry): the frame's poses.
+        geom (FrameGeometry): the frame's poses (and the arc length below the camera).
         buffers (SurfaceBuffers): the ray-cast surface.
-        camera_station (float): arc length below the camera.
 
     Returns:
         list[dict]: per painted layer ``indices`` (k,) into the flattened buffers,
@@ -128,7 +120,7 @@ def paint_layers(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffe
     width, height = scene.image_size
     labels = np.zeros((height, width), dtype=np.uint8)
     for number, line in enumerate(scene.layout.lines, start=1):
-        polygons = _ribbon_polygons(scene, geom, buffers, line, camera_station)
+        polygons = _ribbon_polygons(scene, geom, buffers, line, geom.camera_station)
         if polygons:
             cv2.fillPoly(labels, polygons, number, lineType=cv2.LINE_8, shift=2)
     flat_labels = labels[buffers.top:].ravel()
@@ -145,7 +137,7 @@ def paint_layers(scene: SegmentScene, geom: FrameGeometry, buffers: SurfaceBuffe
         if len(indices) == 0:
             continue
         s = station[indices].astype(np.float64)
-        rel = offset[indices] - line_offsets(scene, line, s)
+        rel = offset[indices] - line.offset_at(scene.road, s)
         z = depth[indices]
         lateral_fp = z / fx
         along_fp = np.maximum(lateral_fp, z * z / (fy * camera_height))

@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Per-frame vehicle pose and the frames of one synthetic frame.
+"""Step 2, a frame's geometry: the vehicle pose of one frame and its coordinate frames.
 
 Frames (all right-handed):
 
@@ -14,12 +14,12 @@ Frames (all right-handed):
   (``structures.camera_frames.openlane_lane_to_ground``).
 """
 from dataclasses import dataclass
-from typing import Tuple
+from typing import Optional
 
 import numpy as np
 
-from ...structures.camera_frames import OPENCV_TO_WAYMO_CAM, openlane_ground2cam
-from .scene_sampler import SegmentScene, rotation_rpy
+from ..hsdf_lane_core.camera_frames import OPENCV_TO_WAYMO_CAM, openlane_ground2cam
+from .segment_sampling import SegmentScene, rotation_rpy
 
 
 @dataclass
@@ -35,6 +35,8 @@ class FrameGeometry:
         intrinsic (np.ndarray): (3, 3) K.
         extrinsic (np.ndarray): (4, 4) Waymo camera -> vehicle.
         map_to_global (np.ndarray): (4, 4) map -> global.
+        camera_station (float, optional): arc length of the road point below the camera (set
+            by :func:`frame_geometry`).
     """
 
     frame_index: int
@@ -45,6 +47,7 @@ class FrameGeometry:
     intrinsic: np.ndarray
     extrinsic: np.ndarray
     map_to_global: np.ndarray
+    camera_station: Optional[float] = None
 
     def __post_init__(self) -> None:
         opencv_to_vehicle = np.eye(4)
@@ -80,48 +83,6 @@ class FrameGeometry:
         """(n, 3) map points -> (3, n) Waymo camera frame (the JSON ``xyz`` layout)."""
         return self.map_to_camera[:3, :3] @ points.T + self.map_to_camera[:3, 3:4]
 
-    def ground_surface_height(self,
-                              scene: SegmentScene,
-                              x: np.ndarray,
-                              y: np.ndarray,
-                              iterations: int = 3) -> Tuple[np.ndarray, ...]:
-        """Height of the road surface above ground-frame ``(x, y)`` along the ground z axis.
-
-        Args:
-            scene (SegmentScene): the segment (its road model).
-            x (np.ndarray): ground x (right), shape (n,) or a smooth (h, w) grid.
-            y (np.ndarray): ground y (forward), same shape.
-            iterations (int): fixed-point steps along the ground vertical (each contracts the
-                error by about tilt * slope < 0.01). Defaults to 3.
-
-        Returns:
-            tuple[np.ndarray, ...]: ground-frame heights ``z``, and the road coordinates ``s``
-            and ``d`` of the surface points, each flattened to (n,).
-        """
-        x = np.asarray(x, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
-        shape = x.shape
-        x, y = x.ravel(), y.ravel()
-        base = self.ground_to_map(np.stack([x, y, np.zeros_like(x)], axis=1))
-        up = self.vehicle_to_map[:3, 2]
-        road = scene.road
-        s_range = (self.station - 30.0, self.station + 3.0 * np.max(np.abs(y)) + 60.0)
-        if len(shape) == 2 and min(shape) >= 8:
-            s, d = road.locate(base[:, 0].reshape(shape),
-                               base[:, 1].reshape(shape),
-                               *s_range,
-                               spacing=2.0,
-                               subsample=4)
-            s, d = s.ravel(), d.ravel()
-        else:
-            s, d = road.locate(base[:, 0], base[:, 1], *s_range, spacing=2.0)
-        z = np.zeros_like(x)
-        for _ in range(iterations):
-            point = base + z[:, None] * up
-            s, d = road.world_to_road(point[:, 0], point[:, 1], s, iterations=1)
-            z = z - (point[:, 2] - road.surface_height(s, d)) / up[2]
-        return z, s, d
-
 
 def frame_geometry(scene: SegmentScene, frame_index: int) -> FrameGeometry:
     """Vehicle pose of frame ``frame_index``: driving the ego lane with a small wander.
@@ -131,7 +92,7 @@ def frame_geometry(scene: SegmentScene, frame_index: int) -> FrameGeometry:
         frame_index (int): frame index within the segment.
 
     Returns:
-        FrameGeometry: poses and camera.
+        FrameGeometry: poses and camera, and the arc length below the camera.
     """
     drive, road = scene.drive, scene.road
     time = frame_index * scene.config.frame_interval
@@ -161,7 +122,7 @@ def frame_geometry(scene: SegmentScene, frame_index: int) -> FrameGeometry:
     vehicle_to_map = np.eye(4)
     vehicle_to_map[:3, :3] = rotation
     vehicle_to_map[:3, 3] = origin
-    return FrameGeometry(frame_index=int(frame_index),
+    geom = FrameGeometry(frame_index=int(frame_index),
                          time=float(time),
                          station=float(station),
                          lateral=float(lateral),
@@ -169,3 +130,8 @@ def frame_geometry(scene: SegmentScene, frame_index: int) -> FrameGeometry:
                          intrinsic=scene.intrinsic,
                          extrinsic=scene.extrinsic,
                          map_to_global=scene.map_to_global)
+    position = geom.camera_position
+    below, _ = road.world_to_road(position[:1], position[1:2],
+                                  np.array([geom.station + scene.extrinsic[0, 3]]))
+    geom.camera_station = float(below[0])
+    return geom

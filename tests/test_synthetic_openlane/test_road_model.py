@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import RoadModel, RoadProfile
+from projects.HSDF_Lane.synthetic_openlane import RoadModel, RoadProfile
 
 STEP = 0.5
 

@@ -1,9 +1,12 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Per-segment scene parameters: road geometry, lane layout, camera, weather and drive.
+"""Step 1, road and camera sampling: one segment's road, lane layout, camera, weather and drive.
 
 A *segment* is a short drive along one continuous road, like a Waymo/OpenLane segment. Everything
 about it is drawn from one generator seeded with ``(seed, split, segment)``, so a segment is the
-same whichever worker builds it and however many frames are generated.
+same whichever worker builds it and however many frames are generated. :func:`sample_segment`
+draws, in this order: name and time, the road's alignment (``road_sampling.py``), its lane
+layout and cross-section (``lane_layout.py``), the camera, the map pose, the weather, the drive
+and the materials.
 """
 import re
 import zlib
@@ -12,9 +15,9 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from .lane_layout import LaneLayout, build_layout
+from .lane_layout import LaneLayout, build_road
 from .road_model import RoadModel
-from .road_sampler import curvature_knots, grade_knots, road_profile, unevenness
+from .road_sampling import sample_alignment
 from .scene_config import SyntheticSceneConfig
 
 #: Split codes used in seeds (so training and validation never share a scene); other split
@@ -122,7 +125,6 @@ def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     return rot_z @ rot_y @ rot_x
 
 
-
 def sample_weather(rng: np.random.Generator, cfg: SyntheticSceneConfig) -> WeatherParams:
     """Draw the weather kind from ``cfg.weather_probabilities``, then its parameters."""
     kinds = list(cfg.weather_probabilities)
@@ -228,21 +230,6 @@ def _sample_materials(rng: np.random.Generator, cfg: SyntheticSceneConfig) -> di
         horizon_hills=rng.uniform(*cfg.horizon_hills_range))
 
 
-def _sample_road(rng: np.random.Generator, cfg: SyntheticSceneConfig,
-                 travel: float) -> Tuple[RoadModel, LaneLayout]:
-    """The road surface and its lane layout, on tables long enough for the drive."""
-    s_low, s_high, step = -80.0, travel + cfg.render_range * 1.5 + 100.0, 0.5
-    s_grid = s_low + step * np.arange(int(np.ceil((s_high - s_low) / step)) + 1)
-    knots_s, knots_k = curvature_knots(rng, cfg, s_low, s_high)
-    curvature = np.interp(s_grid, knots_s, knots_k)
-    knots_s, knots_g = grade_knots(rng, cfg, s_low, s_high)
-    grade = np.interp(s_grid, knots_s, knots_g)
-    bumps = unevenness(rng, cfg, s_grid)
-    layout = build_layout(rng, s_grid, cfg, (0.3 * travel + 15.0, travel + 60.0))
-    profile = road_profile(rng, cfg, s_low, step, (curvature, grade, bumps), layout)
-    return RoadModel(profile), layout
-
-
 def sample_segment(seed: int,
                    split: str,
                    index: int,
@@ -279,7 +266,7 @@ def sample_segment(seed: int,
     base_timestamp = int(rng.integers(150 * 10**15, 160 * 10**15))
     speed = rng.uniform(*cfg.speed_range)
     travel = speed * cfg.frame_interval * max(cfg.frames_per_segment - 1, 0)
-    road, layout = _sample_road(rng, cfg, travel)
+    road, layout = build_road(rng, cfg, sample_alignment(rng, cfg, travel), travel)
     intrinsic, extrinsic = _sample_camera(rng, cfg, width, height)
     map_to_global = _sample_map_pose(rng, cfg)
     weather_params = sample_weather(rng, cfg)

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from projects.HSDF_Lane.hsdf_lane.datasets.lane_parsing import load_openlane_json, unpack_lanes
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (SyntheticSceneConfig,
-                                                             generate_synthetic_openlane,
-                                                             render_frame, sample_segment)
+from projects.HSDF_Lane.synthetic_openlane import (SyntheticSceneConfig,
+                                                   generate_synthetic_openlane,
+                                                   render_frame, sample_segment)
 from projects.HSDF_Lane.hsdf_lane.structures.bev_grid import BEVGrid
 from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import openlane_lane_to_ground
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__)))))
+REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 SMALL = (320, 224)
 CASES = ('up_down', 'curve', 'night', 'extreme_weather', 'merge_split')
 

@@ -8,11 +8,11 @@ import sys
 
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (STYLE_MIXTURES, SyntheticSceneConfig,
-                                                             generate_synthetic_openlane,
-                                                             recorded_styles, style_config,
-                                                             style_mixture)
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.styles import SAMPLER_GRADE_LIMIT
+from projects.HSDF_Lane.synthetic_openlane import (STYLE_MIXTURES, SyntheticSceneConfig,
+                                                   generate_synthetic_openlane,
+                                                   recorded_styles, style_config,
+                                                   style_mixture)
+from projects.HSDF_Lane.synthetic_openlane.styles import SAMPLER_GRADE_LIMIT
 
 sys.path.insert(0, osp.dirname(osp.abspath(__file__)))
 from test_styles import _tool  # noqa: E402  (the generator CLI in a subprocess)

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 
 GOLDEN_SHA256 = 'a30b77f7e5b54063479c116f6020ebc67c893a54d4167f3158d8b01497e774c2'
 GOLDEN_FILES = 95  # 30 frames x (jpg, json, npy) + 5 scenario lists

@@ -7,12 +7,12 @@ import os.path as osp
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import SyntheticSceneConfig, sample_segment
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.scene_config import (apply_overrides,
-                                                                          config_from_overrides,
-                                                                          parse_override)
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic.textures import segment_assets
-REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__)))))
+from projects.HSDF_Lane.synthetic_openlane import SyntheticSceneConfig, sample_segment
+from projects.HSDF_Lane.synthetic_openlane.scene_config import (apply_overrides,
+                                                                config_from_overrides,
+                                                                parse_override)
+from projects.HSDF_Lane.synthetic_openlane.render_assets import segment_assets
+REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 _SPEC = importlib.util.spec_from_file_location(
     'create_synthetic_openlane', osp.join(REPO_ROOT, 'tools', 'create_synthetic_openlane.py'))
 cli = importlib.util.module_from_spec(_SPEC)
