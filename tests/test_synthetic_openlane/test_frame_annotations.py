@@ -5,12 +5,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from projects.HSDF_Lane.hsdf_lane_core.camera_frames import (openlane_ground2cam,
+                                                             openlane_lane_to_ground,
+                                                             project_to_image)
 from projects.HSDF_Lane.synthetic_openlane import (RoadModel, SyntheticSceneConfig,
                                                    render_frame, sample_segment)
 from projects.HSDF_Lane.synthetic_openlane.lane_layout import CATEGORY_PAINT
-from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import (openlane_ground2cam,
-                                                                   openlane_lane_to_ground,
-                                                                   project_to_image)
 
 OPENLANE_CATEGORIES = set(range(1, 13)) | {20, 21}
 

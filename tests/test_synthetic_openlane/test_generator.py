@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from projects.HSDF_Lane.hsdf_lane.datasets.lane_parsing import load_openlane_json, unpack_lanes
+from projects.HSDF_Lane.hsdf_lane_core.bev_grid import BEVGrid
+from projects.HSDF_Lane.hsdf_lane_core.camera_frames import openlane_lane_to_ground
 from projects.HSDF_Lane.synthetic_openlane import (SyntheticSceneConfig,
-                                                   generate_synthetic_openlane,
-                                                   render_frame, sample_segment)
-from projects.HSDF_Lane.hsdf_lane.structures.bev_grid import BEVGrid
-from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import openlane_lane_to_ground
+                                                   generate_synthetic_openlane, render_frame,
+                                                   sample_segment)
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 SMALL = (320, 224)

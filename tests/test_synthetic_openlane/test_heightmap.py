@@ -5,10 +5,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from projects.HSDF_Lane.hsdf_lane_core.bev_grid import BEVGrid
 from projects.HSDF_Lane.synthetic_openlane import (RoadModel, SyntheticSceneConfig,
                                                    compute_height_map, frame_geometry,
                                                    render_frame, sample_segment)
-from projects.HSDF_Lane.hsdf_lane.structures.bev_grid import BEVGrid
 
 PAPER_GRID = dict(forward_range=(3., 103.), lateral_range=(-12., 12.), resolution=0.5)
 

@@ -105,7 +105,7 @@ def test_cli_generates_with_overrides(tmp_path):
 
 
 def _assets(*overrides):
-    """The render assets of one sunny segment with ``overrides`` (textures.py)."""
+    """The render assets of one sunny segment with ``overrides`` (render_assets.py)."""
     config = config_from_overrides(["weather_probabilities={'day': 1.0}", *overrides])
     return segment_assets(sample_segment(2, 'training', 1, config, SMALL))
 

@@ -148,7 +148,7 @@ class SyntheticSceneConfig:
     texture_strength_range: Range = (0.06, 0.14)
     patch_strength_range: Range = (0.03, 0.12)
     horizon_hills_range: Range = (0.01, 0.06)
-    # --- render assets of a segment (textures.py): surface raster, cast shadows, sky, skyline
+    # --- render assets of a segment (render_assets.py): surface raster, cast shadows, sky, skyline
     albedo_blob_size: float = 12.0  # along the road, of the coarse albedo variation (m)
     albedo_blob_width: float = 3.0  # across the road (m)
     albedo_detail_size: float = 3.0  # the finer octave: along (m)
