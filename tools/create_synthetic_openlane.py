@@ -26,7 +26,7 @@ exits. See docs/data_preparation.md.
 An output root that already holds a set is checked against its record
 (``synthetic_splits.json``, ``synthetic_styles.json``): the same set is left as it is (exit 0),
 a split made otherwise, or files the record does not name, are refused with what differs;
-``--overwrite`` empties the root first. A split of a new name (``--split-name``) is added
+``--overwrite`` empties the root first (everything in it). A split of a new name (``--split-name``) is added
 beside the splits there.
 """
 import argparse
@@ -85,8 +85,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help='print the scene config as JSON and exit')
     parser.add_argument('--overwrite',
                         action='store_true',
-                        help='empty --out-dir first (everything in it) when it holds another '
-                        'set')
+                        help='empty --out-dir first (everything in it), e.g. when it holds '
+                        'another set')
     args = parser.parse_args(argv)
     if args.out_dir is None and not args.show_config:
         parser.error('--out-dir is required')
@@ -150,16 +150,16 @@ def main(argv=None) -> None:
     styles = {'training': args.train_style or args.style} if args.num_train else {}
     if args.num_val:
         styles[args.split_name] = args.style
+    if args.overwrite and osp.isdir(args.out_dir):
+        empty_root(args.out_dir)
     try:
         if check_root(args.out_dir, planned_splits(args.num_train, args.num_val, **options),
                       styles):
             print(f'{args.out_dir} already holds this set ({", ".join(styles)}): nothing to do')
             return
     except ExistingSetError as error:
-        if not args.overwrite:
-            raise SystemExit(f'create_synthetic_openlane.py: {error}; choose another --out-dir '
-                             'or pass --overwrite to empty it first')
-        empty_root(args.out_dir)
+        raise SystemExit(f'create_synthetic_openlane.py: {error}; choose another --out-dir or '
+                         'pass --overwrite to empty it first') from None
     generate_synthetic_openlane(args.out_dir, args.num_train, args.num_val,
                                 workers=args.workers, **options)
     record_styles(args.out_dir, styles)

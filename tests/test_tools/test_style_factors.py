@@ -1,7 +1,8 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """tools/analysis_tools/style_factors.py: the factor splits are the shifted style taken apart,
-each is generated once and recorded (another request for the same split is refused), and a run
-of a random demo model on two tiny factor splits reports the main job's figures per split."""
+each is generated once into the tool's own root and recorded (another request for the same
+split is refused; the data root is only read), and a run of a random demo model on two tiny
+factor splits reports the main job's figures per split."""
 import json
 import sys
 from pathlib import Path
@@ -14,8 +15,8 @@ sys.path.insert(0, str(REPO_ROOT / 'tools'))
 sys.path.insert(0, str(REPO_ROOT / 'tools' / 'analysis_tools'))
 import style_factors as tool  # noqa: E402
 
-from projects.HSDF_Lane.synthetic_openlane.styles import (  # noqa: E402
-                                                          SCENE_STYLES, SHIFTED_FACTORS)
+from projects.HSDF_Lane.synthetic_openlane import (  # noqa: E402
+    SCENE_STYLES, SHIFTED_FACTORS, recorded_splits)
 
 DEMO = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 
@@ -57,7 +58,10 @@ def test_run_on_the_validation_split_and_its_camera_split(tmp_path, capsys):
             str(tmp_path / 'work'), '--factors', 'validation', 'camera', '--num-frames', '2',
             '--image-size', '192', '128', '--workers', '0', '--out', str(out)]
     capsys.readouterr()
+    before = sorted(path.relative_to(root) for path in root.rglob('*'))
     tool.main(argv + workers)
+    assert sorted(path.relative_to(root) for path in root.rglob('*')) == before
+    factors = tmp_path / 'data_factors'  # the default --factor-root
     printed = capsys.readouterr().out
     assert printed.count('==> generating factor_') == 1
     table = printed[printed.index('Checkpoint '):].splitlines()
@@ -72,18 +76,20 @@ def test_run_on_the_validation_split_and_its_camera_split(tmp_path, capsys):
             row['height_mae'] / row['flat_ground_height_mae'])
         assert list(row['slopes']) == ['3-20', '20-40', '40-60', '60-80', '80-103']
     assert report['splits']['camera']['split'] == 'factor_camera'
-    record = json.loads((root / tool.RECORD).read_text())
-    assert record['factor_camera'] == dict(frames=2, image_size=[192, 128], seed=0,
-                                           seed_split='validation')
+    assert report['factor_root'] == str(factors)
+    entry = recorded_splits(str(factors))['factor_camera']
+    assert (entry['frames'], entry['image_size'], entry['seed'], entry['seed_split']) == (
+        2, [192, 128], 0, 'validation')
+    assert entry['configs'][0]['camera_height_range'] == [1.4, 2.4]
     # the validation drives seen by other cameras: the same roads (height maps in the ground
     # frame), camera heights from the shifted range
-    validation, camera = _maps(root, 'validation'), _maps(root, 'factor_camera')
+    validation, camera = _maps(root, 'validation'), _maps(factors, 'factor_camera')
     assert len(camera) == 2 and [p for p, _ in camera] == [p for p, _ in validation]
     for (_, ours), (_, theirs) in zip(camera, validation):
         np.testing.assert_array_equal(ours, theirs)
     heights = {}
-    for split in ('validation', 'factor_camera'):
-        dataset = OpenLaneDataset(data_root=str(root), split='validation', test_mode=True,
+    for split, split_root in (('validation', root), ('factor_camera', factors)):
+        dataset = OpenLaneDataset(data_root=str(split_root), split='validation', test_mode=True,
                                   scenario_list=f'lane3d_1000/test/{split}.txt')
         heights[split] = [np.asarray(dataset.get_data_info(i)['extrinsic'])[2, 3]
                           for i in range(2)]
@@ -92,5 +98,7 @@ def test_run_on_the_validation_split_and_its_camera_split(tmp_path, capsys):
     # the split is reused as it is; another frame count for it is refused
     tool.main(argv[:-2] + ['--factors', 'camera'] + workers)
     assert '==> using factor_camera' in capsys.readouterr().out
-    with pytest.raises(SystemExit, match="factor_camera in .* was made with .*'frames': 2"):
+    with pytest.raises(SystemExit, match='factor_camera: frames 1 asked, 2 there'):
         tool.main(argv[:-2] + ['--factors', 'camera', '--num-frames', '1'])
+    with pytest.raises(SystemExit, match='--factor-root must not be the data root'):
+        tool.main(argv[:-2] + ['--factors', 'camera', '--factor-root', str(root)])

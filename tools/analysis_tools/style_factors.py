@@ -3,8 +3,9 @@
 
 The ``shifted`` scene style changes five groups of the generator's ranges at once
 (``styles.py:SHIFTED_FACTORS``: road surface, cross-section, lighting, camera, grades) and the
-image size. This tool generates, into the data root and unless they are there, one split per
-group: the **validation split's own drives** (drawn from its seeds, ``val_seed_split``) with
+image size. This tool generates, into a root of its own (``--factor-root``, by default the data
+root's name with ``_factors``; never into the data root) and unless they are there, one split
+per group: the **validation split's own drives** (drawn from its seeds, ``val_seed_split``) with
 only that group's ranges changed, at the validation image size; ``image_size``, the same
 drives in the default style at the shifted split's image size; and ``all``, the same drives in
 the whole shifted style at the validation image size. Because the scenes are the validation
@@ -39,7 +40,6 @@ SPLIT_PREFIX = 'factor_'
 #: the printed rows (``factor_overrides`` in this order; named here so that ``--help`` needs
 #: no import of the generator)
 ROWS = (VALIDATION, 'surface', 'cross_section', 'lighting', 'camera', 'grades', IMAGE_SIZE, ALL)
-RECORD = 'factor_splits.json'  # in the data root: how each factor split was made
 RANGE_BINS = (3.0, 20.0, 40.0, 60.0, 80.0, 103.0)
 COLUMNS = (('F1', 'F1', '{:.3f}'), ('recall', 'recall', '{:.3f}'),
            ('precision', 'precision', '{:.3f}'), ('x close', 'x_error_close', '{:.3f}'),
@@ -78,6 +78,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                         'shifted split\'s)')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--workers', type=int, default=2, help='generator processes')
+    parser.add_argument('--factor-root', help='root of the factor splits (default: the data '
+                        'root followed by "_factors"); the data root is only read')
     parser.add_argument('--out', metavar='FILE.json', help='also write the figures as JSON')
     add_common_args(parser)
     args = parser.parse_args(argv)
@@ -86,42 +88,44 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
-def ensure_split(data_root: str, name: str, overrides: dict, args: argparse.Namespace) -> str:
-    """Generate the split of factor ``name`` unless the data root holds it, made the same way
-    (its entry in :data:`RECORD`; another one is refused). Returns the split's name."""
-    from projects.HSDF_Lane.synthetic_openlane import (SyntheticSceneConfig,
-                                                       apply_overrides,
-                                                       generate_synthetic_openlane)
+def ensure_split(factor_root: str, name: str, overrides: dict, args: argparse.Namespace) -> str:
+    """Generate the split of factor ``name`` into ``factor_root`` unless it is there, made the
+    same way (the root's split record; a split made otherwise is refused). Returns its name."""
+    from projects.HSDF_Lane.synthetic_openlane import (ExistingSetError, SyntheticSceneConfig,
+                                                       apply_overrides, check_root,
+                                                       generate_synthetic_openlane,
+                                                       planned_splits)
     split = SPLIT_PREFIX + name
-    size = args.shifted_image_size if name == IMAGE_SIZE else args.image_size
-    made = dict(frames=args.num_frames, image_size=list(size), seed=args.seed,
-                seed_split=VALIDATION)
-    record_path = osp.join(data_root, RECORD)
-    record = {}
-    if osp.isfile(record_path):
-        with open(record_path) as handle:
-            record = json.load(handle)
-    listed = osp.join(data_root, 'lane3d_1000', 'test', f'{split}.txt')
-    if osp.isfile(listed) and split in record:
-        if record[split] != made:
-            raise SystemExit(f'style_factors.py: {split} in {data_root} was made with '
-                             f'{record[split]} ({record_path}), not {made}: remove it or '
-                             'pass the same --num-frames/--image-size/--seed')
-        print(f'==> using {split} in {data_root}')
+    options = dict(seed=args.seed,
+                   image_size=tuple(args.shifted_image_size if name == IMAGE_SIZE else
+                                    args.image_size),
+                   scene_config=apply_overrides(SyntheticSceneConfig(), overrides),
+                   val_split=split, val_seed_split=VALIDATION)
+    try:
+        there = check_root(factor_root, planned_splits(0, args.num_frames, **options))
+    except ExistingSetError as error:
+        raise SystemExit(f'style_factors.py: {error}; pass the same --num-frames/--image-size/'
+                         '--seed or another --factor-root')
+    if there:
+        print(f'==> using {split} in {factor_root}')
         return split
-    print(f'==> generating {split} ({args.num_frames} frames) into {data_root}')
-    generate_synthetic_openlane(data_root, 0, args.num_frames, seed=args.seed,
-                                image_size=tuple(size), workers=args.workers,
-                                scene_config=apply_overrides(SyntheticSceneConfig(), overrides),
-                                val_split=split, val_seed_split=VALIDATION, progress=False)
-    record[split] = made
-    with open(record_path, 'w') as handle:
-        json.dump(record, handle, indent=1)
+    print(f'==> generating {split} ({args.num_frames} frames) into {factor_root}')
+    generate_synthetic_openlane(factor_root, 0, args.num_frames, workers=args.workers,
+                                progress=False, **options)
     return split
 
 
-def evaluate_split(args: argparse.Namespace, split: str) -> dict:
-    """The main job's summary figures of the checkpoint on ``split``, plus per-range slopes."""
+def point_at_root(cfg, root: str) -> None:
+    """Make the test loader and the OpenLane metrics read ``root`` (a factor split's)."""
+    cfg.test_dataloader.dataset['data_root'] = root
+    for metric in cfg.test_evaluator:
+        if 'data_root' in metric:
+            metric['data_root'] = root
+
+
+def evaluate_split(args: argparse.Namespace, split: str, factor_root: str) -> dict:
+    """The main job's summary figures of the checkpoint on ``split`` (the validation split of
+    the data root, or a split of ``factor_root``), plus per-range slopes."""
     from mmengine.runner import Runner
     from run_demo import point_test_at_split, split_summary
     cfg = load_config(args)
@@ -133,6 +137,9 @@ def evaluate_split(args: argparse.Namespace, split: str) -> dict:
         point_test_at_split(cfg, split)
     evaluators = [metric for metric in copy.deepcopy(cfg.test_evaluator)
                   if metric.get('type') != 'HeightMapMetric']
+    cfg.test_evaluator = evaluators
+    if split != VALIDATION:
+        point_at_root(cfg, factor_root)
     evaluators.append(dict(type='HeightMapMetric', bev_grid=dict(cfg.model.bev_grid),
                            range_bins=list(RANGE_BINS), prefix='height_map'))
     cfg.test_evaluator = evaluators
@@ -165,18 +172,23 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     cfg = load_config(args)
     data_root = cfg.val_dataloader.dataset.get('data_root') or cfg.get('data_root', '')
+    factor_root = args.factor_root or data_root.rstrip('/\\') + '_factors'
+    if osp.abspath(factor_root) == osp.abspath(data_root):
+        raise SystemExit('style_factors.py: --factor-root must not be the data root '
+                         f'{data_root} (the tool never writes into a set it did not make)')
     overrides = factor_overrides()
     splits = {name: VALIDATION if overrides[name] is None else
-              ensure_split(data_root, name, overrides[name], args) for name in args.factors}
-    results = {name: evaluate_split(args, split) for name, split in splits.items()}
-    print(f'Checkpoint {args.checkpoint} on the validation split and its factor splits in '
-          f'{data_root} ({args.num_frames} frames each; {args.image_size[0]} x '
+              ensure_split(factor_root, name, overrides[name], args) for name in args.factors}
+    results = {name: evaluate_split(args, split, factor_root) for name, split in splits.items()}
+    print(f'Checkpoint {args.checkpoint} on the validation split of {data_root} and its factor '
+          f'splits in {factor_root} ({args.num_frames} frames each; {args.image_size[0]} x '
           f'{args.image_size[1]}, image_size {args.shifted_image_size[0]} x '
           f'{args.shifted_image_size[1]}):')
     print(format_table(results))
     if args.out:
         with open(args.out, 'w') as handle:
             json.dump(dict(config=args.config, checkpoint=args.checkpoint, data_root=data_root,
+                           factor_root=factor_root,
                            splits={name: dict(split=splits[name], **results[name])
                                    for name in results}), handle, indent=2)
         print(f'wrote {args.out}')

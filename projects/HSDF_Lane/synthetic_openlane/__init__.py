@@ -39,7 +39,7 @@ __all__ = [
     'STYLE_MIXTURES', 'STYLE_RECORD', 'ScenarioThresholds', 'SegmentScene', 'SyntheticFrame',
     'SyntheticSceneConfig', 'apply_overrides', 'check_root', 'compute_height_map',
     'config_from_overrides', 'frame_geometry', 'frame_lanes', 'generate_synthetic_openlane',
-    'openlane_json', 'planned_splits', 'record_styles', 'recorded_styles', 'render_frame', 'sample_segment',
-    'recorded_splits', 'scenario_flags', 'split_code', 'split_entry', 'style_config',
-    'style_mixture', 'write_frame'
+    'openlane_json', 'planned_splits', 'record_styles', 'recorded_splits', 'recorded_styles',
+    'render_frame', 'sample_segment', 'scenario_flags', 'split_code', 'split_entry',
+    'style_config', 'style_mixture', 'write_frame'
 ]
