@@ -1,7 +1,4 @@
-# Study of docs/cpu_demo.md ("Diagnosis"): the CPU demo on the paper's 0.5 m BEV grid
-# (200 x 48 cells, the grid of the height-map files) instead of its 1.0 m grid. Everything else
-# is the demo config's; every pipeline step, the model and the height metric take the one grid
-# below (tests/test_configs/test_configs.py checks that they agree).
+# Tests whether the CPU demo gains from the paper's 0.5 m BEV grid (200 x 48) over its 1.0 m one.
 _base_ = ['../hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py']
 bev_grid = {{_base_.file_bev_grid}}
 

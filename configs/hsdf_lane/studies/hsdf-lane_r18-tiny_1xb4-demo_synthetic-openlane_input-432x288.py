@@ -1,7 +1,4 @@
-# Study of docs/cpu_demo.md ("Diagnosis"): the CPU demo at a 432 x 288 network input (1.5x the
-# demo's 288 x 192 per side) with 2D targets to match. Everything else is the demo config's;
-# the resize, the 2D targets and the model take the sizes below (tests/test_configs/
-# test_configs.py checks that they agree).
+# Tests whether the CPU demo gains from a 432 x 288 input (1.5x its 288 x 192) with 2D targets.
 _base_ = ['../hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py']
 input_size = (288, 432)
 image_target_size = (72, 108)

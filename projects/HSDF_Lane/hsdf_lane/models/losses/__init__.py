@@ -1,13 +1,12 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 from .hsdf_eikonal_loss import HSDFEikonalLoss
 from .hsdf_field_loss import HSDFFieldLoss
-from .height_gradient_loss import HeightGradientLoss
 from .hsdf_render_loss import HSDFRenderLoss
 from .lane_offset_loss import LaneOffsetLoss
 from .lane_push_pull_loss import LanePushPullLoss
 from .lane_seg_loss import LaneSegLoss
 
 __all__ = [
-    'HeightGradientLoss', 'HSDFEikonalLoss', 'HSDFFieldLoss', 'HSDFRenderLoss', 'LaneOffsetLoss',
-    'LanePushPullLoss', 'LaneSegLoss'
+    'HSDFEikonalLoss', 'HSDFFieldLoss', 'HSDFRenderLoss', 'LaneOffsetLoss', 'LanePushPullLoss',
+    'LaneSegLoss'
 ]

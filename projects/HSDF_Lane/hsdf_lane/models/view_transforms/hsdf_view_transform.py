@@ -32,8 +32,6 @@ class HSDFViewTransform(BaseModule):
         loss_render (dict, optional): config of the rendered-height loss.
         loss_field (dict, optional): config of the per-sample HSDF loss.
         loss_eikonal (dict, optional): config of the height-directional eikonal loss.
-        loss_height_gradient (dict, optional): config of a :class:`HeightGradientLoss` on the
-            rendered map (not in the paper; off unless configured, see ``docs/cpu_demo.md``).
         init_cfg (dict, optional): mmengine init config.
     """
 
@@ -45,7 +43,6 @@ class HSDFViewTransform(BaseModule):
                  loss_render: Optional[dict] = None,
                  loss_field: Optional[dict] = None,
                  loss_eikonal: Optional[dict] = None,
-                 loss_height_gradient: Optional[dict] = None,
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
         self.sampler = MODELS.build(sampler)
@@ -59,8 +56,6 @@ class HSDFViewTransform(BaseModule):
         self.loss_render = MODELS.build(loss_render) if loss_render else None
         self.loss_field = MODELS.build(loss_field) if loss_field else None
         self.loss_eikonal = MODELS.build(loss_eikonal) if loss_eikonal else None
-        self.loss_height_gradient = (MODELS.build(loss_height_gradient)
-                                     if loss_height_gradient else None)
         flat_index = self.sampler.sample_mask.flatten().nonzero().squeeze(1)
         self.register_buffer('valid_index', flat_index, persistent=False)
         coords = self.field.normalized_coords(
@@ -234,7 +229,7 @@ class HSDFViewTransform(BaseModule):
 
         Returns:
             dict[str, Tensor]: ``loss_hsdf_render``, ``loss_hsdf_field``,
-            ``loss_hsdf_eikonal`` (and ``loss_height_gradient``) for the configured losses.
+            ``loss_hsdf_eikonal`` for the configured losses.
         """
         expected = tuple(outputs['height'].shape)
         for name, value in (('gt_height', gt_height), ('gt_mask', gt_mask)):
@@ -250,9 +245,6 @@ class HSDFViewTransform(BaseModule):
         if self.loss_eikonal is not None:
             losses['loss_hsdf_eikonal'] = self.loss_eikonal(outputs['hsdf'], outputs['z'],
                                                             outputs['sample_mask'], gt_mask)
-        if self.loss_height_gradient is not None:
-            losses['loss_height_gradient'] = self.loss_height_gradient(outputs['height'],
-                                                                       gt_height, gt_mask)
         return losses
 
 
