@@ -11,7 +11,7 @@ Frames (all right-handed):
 * **Waymo camera**: the JSON ``extrinsic`` maps it to the vehicle frame.
 * **ground** (OpenLane evaluation, height maps): x right, y forward, z up, axes of the vehicle
   frame, origin straight below the camera at vehicle ``z = 0``
-  (``structures.camera_frames.openlane_lane_to_ground``).
+  (``hsdf_lane_core.camera_frames.openlane_lane_to_ground``).
 """
 from dataclasses import dataclass
 from typing import Optional

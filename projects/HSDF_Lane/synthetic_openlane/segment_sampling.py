@@ -81,7 +81,7 @@ class SegmentScene:
         materials (dict): colours and texture parameters of the surfaces.
         config (SyntheticSceneConfig): the configuration it was drawn from.
         seed_key (tuple[int, ...]): the seed words of the segment generator.
-        assets (dict): lazily built render assets (textures), filled by the renderer.
+        assets (dict): lazily built render assets (``render_assets.segment_assets``).
     """
 
     split: str
