@@ -45,7 +45,8 @@ def test_layout_matches_openlane(tmp_path):
     assert summary['frames'] == dict(training=2, validation=3)
     files = _files(tmp_path)
     images = [p for p in files if p.endswith('.jpg')]
-    assert len(images) == 5 and len([p for p in files if p.endswith('.json')]) == 5
+    assert len(images) == 5 and len([p for p in files if p.endswith('.json')]) == 5 + 1
+    assert [p for p in files if os.sep not in p] == ['synthetic_splits.json']  # the split record
     for image in images:
         split, segment, name = image.split(os.sep)[1:]
         stem = name[:-4]

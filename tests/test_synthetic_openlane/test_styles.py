@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 from projects.HSDF_Lane.hsdf_lane.datasets.openlane_dataset import OpenLaneDataset
-from projects.HSDF_Lane.synthetic_openlane import (SCENE_STYLES, SyntheticSceneConfig,
-                                                   generate_synthetic_openlane,
-                                                   sample_segment, split_code,
-                                                   style_config)
+from projects.HSDF_Lane.synthetic_openlane import (SCENE_STYLES, SPLIT_RECORD,
+                                                   SyntheticSceneConfig,
+                                                   generate_synthetic_openlane, sample_segment,
+                                                   split_code, style_config)
 from projects.HSDF_Lane.synthetic_openlane.styles import SAMPLER_GRADE_LIMIT
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
@@ -86,6 +86,9 @@ def test_shifted_split_beside_the_default_set(tmp_path):
                                           val_split=SPLIT)
     assert summary['frames'] == {'training': 0, SPLIT: 4}
     after = _files(root)
+    record = json.loads(after.pop(SPLIT_RECORD))
+    assert record['training'] == json.loads(before.pop(SPLIT_RECORD))['training']
+    assert sorted(record) == ['training', 'validation', SPLIT]  # the new split's entry added
     assert {path: after[path] for path in before} == before  # nothing of the set changed
     new = sorted(set(after) - set(before))
     assert all(path.startswith((f'images/{SPLIT}/', f'lane3d_1000/{SPLIT}/',
