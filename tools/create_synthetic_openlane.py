@@ -26,8 +26,8 @@ exits. See docs/data_preparation.md.
 An output root that already holds a set is checked against its record
 (``synthetic_splits.json``, ``synthetic_styles.json``): the same set is left as it is (exit 0),
 a split made otherwise, or files the record does not name, are refused with what differs;
-``--overwrite`` empties the root first (everything in it). A split of a new name (``--split-name``) is added
-beside the splits there.
+``--overwrite`` empties the root first (everything in it). A split of a new name
+(``--split-name``) is added beside the splits there.
 """
 import argparse
 import json
