@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from projects.HSDF_Lane.hsdf_lane.datasets.lane_parsing import load_openlane_json, unpack_lanes
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import (SyntheticSceneConfig,
-                                                             generate_synthetic_openlane,
-                                                             render_frame, sample_segment)
-from projects.HSDF_Lane.hsdf_lane.structures.bev_grid import BEVGrid
-from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import openlane_lane_to_ground
+from projects.HSDF_Lane.hsdf_lane_core.bev_grid import BEVGrid
+from projects.HSDF_Lane.hsdf_lane_core.camera_frames import openlane_lane_to_ground
+from projects.HSDF_Lane.synthetic_openlane import (SyntheticSceneConfig,
+                                                   generate_synthetic_openlane, render_frame,
+                                                   sample_segment)
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__)))))
+REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 SMALL = (320, 224)
 CASES = ('up_down', 'curve', 'night', 'extreme_weather', 'merge_split')
 
@@ -45,7 +45,8 @@ def test_layout_matches_openlane(tmp_path):
     assert summary['frames'] == dict(training=2, validation=3)
     files = _files(tmp_path)
     images = [p for p in files if p.endswith('.jpg')]
-    assert len(images) == 5 and len([p for p in files if p.endswith('.json')]) == 5
+    assert len(images) == 5 and len([p for p in files if p.endswith('.json')]) == 5 + 1
+    assert [p for p in files if os.sep not in p] == ['synthetic_splits.json']  # the split record
     for image in images:
         split, segment, name = image.split(os.sep)[1:]
         stem = name[:-4]
