@@ -7,10 +7,17 @@ Usage:
     python tools/create_data.py openlane --root-path data/openlane --out-dir data/openlane \
         --version lane3d_1000 [--workers 8]
     python tools/create_data.py apollo --root-path data/apollo --out-dir data/apollo \
-        [--splits standard rare_subset illus_chg] [--workers 8]
+        [--splits standard rare_subset illus_chg] [--split-source authors] [--workers 8]
 
 Writes ``openlane_<version>_infos_{training,validation}.pkl`` or
-``apollo_<split>_infos_{train,test}.pkl``; pass one as the dataset's ``ann_file``.
+``apollo_<split>_infos_{train,test}.pkl``; the real-data configs (``ann_file='auto'``) use
+them when ``--out-dir`` is the data root, other configs take one as the dataset's ``ann_file``.
+
+Apollo ``--split-source``: ``gen-lanenet`` (default) reads the Gen-LaneNet split files
+``data_splits/<split>/{train,test}.json``; ``authors`` first writes the HSDF-Lane authors'
+splits of ``laneline_label.json`` to ``authors_splits/<split>/{train,test}.json`` under the
+root (their rule: docs/data_preparation.md "Apollo-Sim splits") and makes the info files
+``apollo_authors_splits_<split>_infos_{train,test}.pkl`` from them.
 """
 import argparse
 
@@ -29,6 +36,12 @@ def parse_args() -> argparse.Namespace:
                         default=None,
                         help='splits to convert (openlane: training validation; apollo: '
                         'standard rare_subset illus_chg); default all')
+    parser.add_argument('--split-source',
+                        choices=('gen-lanenet', 'authors'),
+                        default='gen-lanenet',
+                        help='apollo only: the Gen-LaneNet split files (data_splits/, default) '
+                        'or the HSDF-Lane authors\' splits, written from laneline_label.json to '
+                        'authors_splits/ first')
     parser.add_argument('--workers', type=int, default=4, help='parsing processes (0 = none)')
     parser.add_argument('--skip-invalid',
                         action='store_true',
@@ -41,8 +54,10 @@ def parse_args() -> argparse.Namespace:
 
 def main() -> None:
     args = parse_args()
-    from projects.HSDF_Lane.hsdf_lane.datasets.converters import (create_apollo_infos,
-                                                                  create_openlane_infos)
+    from projects.HSDF_Lane.hsdf_lane.datasets.converters import (AUTHORS_SPLITS_DIR,
+                                                                  create_apollo_infos,
+                                                                  create_openlane_infos,
+                                                                  write_authors_apollo_splits)
     common = dict(workers=args.workers,
                   skip_invalid=args.skip_invalid,
                   drop_invisible_points=args.drop_invisible_points)
@@ -55,7 +70,13 @@ def main() -> None:
                               **common)
     else:
         splits = args.splits or ('standard', 'rare_subset', 'illus_chg')
-        create_apollo_infos(args.root_path, args.out_dir, splits=splits, **common)
+        splits_dir = 'data_splits'
+        if args.split_source == 'authors':
+            for path, count in write_authors_apollo_splits(args.root_path).items():
+                print(f'{path}: {count} frames')
+            splits_dir = AUTHORS_SPLITS_DIR
+        create_apollo_infos(args.root_path, args.out_dir, splits=splits, splits_dir=splits_dir,
+                            **common)
 
 
 if __name__ == '__main__':

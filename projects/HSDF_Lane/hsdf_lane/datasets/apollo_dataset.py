@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Apollo 3D Lane Synthetic dataset (Gen-LaneNet) with the official split files."""
+"""Apollo 3D Lane Synthetic dataset (Gen-LaneNet) with Gen-LaneNet's or the authors' splits."""
 import os.path as osp
 from functools import partial
 from typing import Any, Dict, List, Optional, Tuple, Union
@@ -12,6 +12,16 @@ from .lane_parsing import APOLLO_LANE_CATEGORY, LaneDataError, parse_apollo_line
 
 APOLLO_SPLITS = ('standard', 'rare_subset', 'illus_chg')
 APOLLO_SUBSETS = ('train', 'test')
+
+
+def apollo_info_path(out_dir: str, split: str, subset: str,
+                     splits_dir: str = 'data_splits') -> str:
+    """Path of one info file: ``apollo_<split>_infos_<subset>.pkl`` for the Gen-LaneNet split
+    files (``splits_dir='data_splits'``), ``apollo_<splits_dir>_<split>_infos_<subset>.pkl``
+    for split files in another folder (e.g. ``apollo_authors_splits_standard_infos_test.pkl``).
+    """
+    tag = '' if splits_dir == 'data_splits' else f'{osp.basename(osp.normpath(splits_dir))}_'
+    return osp.join(out_dir, f'apollo_{tag}{split}_infos_{subset}.pkl')
 
 
 def parse_apollo_task(task: Tuple[str, Union[bytes, str]],
@@ -41,18 +51,21 @@ def read_jsonl_tasks(jsonl_file: str) -> List[Tuple[str, bytes]]:
 
 @DATASETS.register_module()
 class ApolloLaneDataset(BaseLaneDataset):
-    """Apollo-Sim 3D lanes (``Apollo_Sim_3D_Lane_Release``) with the official splits.
+    """Apollo-Sim 3D lanes (``Apollo_Sim_3D_Lane_Release``) with the Gen-LaneNet or the
+    HSDF-Lane authors' splits.
 
     Layout under ``data_root`` (docs/data_preparation.md "Apollo-Sim")::
 
         images/<folder>/<id>.jpg                         (raw_file, under data_prefix['img'])
-        data_splits/{standard,rare_subset,illus_chg}/{train,test}.json   (split_dir)
+        data_splits/{standard,rare_subset,illus_chg}/{train,test}.json   (splits_dir)
+        authors_splits/{standard,rare_subset,illus_chg}/{train,test}.json
         map/<folder>/<id>.npy  (2, H, W)                 (data_prefix['height_map'])
 
-    The split files are the official Gen-LaneNet ones (JSONL, the ``laneline_label.json``
-    format), not a re-split: HSDF-Lane's own splitter regenerates ``rare_subset`` with test
-    frames that overlap training (docs/paper_vs_official.md "Apollo-Sim splits").
-    ``laneLines`` are already in
+    Split files are JSONL in the ``laneline_label.json`` format: ``data_splits`` holds the
+    Gen-LaneNet dataset's files (the default, what the literature's Apollo-Sim figures use),
+    ``authors_splits`` the HSDF-Lane authors' own splits (``tools/create_data.py apollo
+    --split-source authors``; their ``rare_subset`` test frames overlap its training frames,
+    docs/data_preparation.md "Apollo-Sim splits"). ``laneLines`` are already in
     the ground frame (x right, y forward, z up); K is the fixed
     [[2015, 0, 960], [0, 2015, 540], [0, 0, 1]] and ``ground2cam = apollo_ground2cam(cam_height,
     cam_pitch)``. Every lane gets label 1 (``lane_line``); ``file_path`` is ``raw_file``.
@@ -63,11 +76,13 @@ class ApolloLaneDataset(BaseLaneDataset):
             Defaults to ``'standard'``.
         subset (str): ``'train'`` or ``'test'``. Defaults to ``'train'``.
         ann_file (str): info file from ``tools/create_data.py apollo``. Empty: parse the split
-            file.
+            file. ``'auto'``: the info file :func:`apollo_info_path` names in ``data_root`` if
+            it exists, else parse the split file.
         split_file (str, optional): a JSONL label file to use instead of
-            ``<split_dir>/<split>/<subset>.json`` (e.g. ``laneline_label.json``).
-        split_dir (str): folder of the official split files, relative to ``data_root``.
-            Defaults to ``'data_splits'``.
+            ``<splits_dir>/<split>/<subset>.json`` (e.g. ``laneline_label.json``).
+        splits_dir (str): folder of the split files, relative to ``data_root``:
+            ``'data_splits'`` (Gen-LaneNet's, the default) or ``'authors_splits'``. An info
+            file must have been made from the same folder.
         data_prefix (dict): ``img`` (root of ``raw_file``) and ``height_map``. Defaults to
             ``dict(img='', height_map='map')``.
         **kwargs: :class:`BaseLaneDataset` / :class:`mmengine.dataset.BaseDataset` arguments.
@@ -84,7 +99,7 @@ class ApolloLaneDataset(BaseLaneDataset):
                  subset: str = 'train',
                  ann_file: str = '',
                  split_file: Optional[str] = None,
-                 split_dir: str = 'data_splits',
+                 splits_dir: str = 'data_splits',
                  data_prefix: Optional[dict] = None,
                  **kwargs) -> None:
         if split not in APOLLO_SPLITS:
@@ -95,8 +110,9 @@ class ApolloLaneDataset(BaseLaneDataset):
                              f'{subset!r}')
         self.split = split
         self.subset = subset
+        self.splits_dir = splits_dir
         if split_file is None:
-            split_file = osp.join(split_dir, split, f'{subset}.json')
+            split_file = osp.join(splits_dir, split, f'{subset}.json')
         if not osp.isabs(split_file):
             split_file = osp.join(data_root, split_file)
         self.split_file = split_file
@@ -105,9 +121,14 @@ class ApolloLaneDataset(BaseLaneDataset):
         kwargs.setdefault('merge_curb_categories', False)
         super().__init__(data_root=data_root, ann_file=ann_file, data_prefix=data_prefix, **kwargs)
 
+    def default_info_file(self) -> str:
+        """:func:`apollo_info_path` of this split, subset and ``splits_dir``."""
+        return apollo_info_path('', self.split, self.subset, self.splits_dir)
+
     def describe(self) -> str:
         """Short name used in log messages."""
-        return f'ApolloLaneDataset({self.split}/{self.subset})'
+        source = '' if self.splits_dir == 'data_splits' else f'{self.splits_dir}/'
+        return f'ApolloLaneDataset({source}{self.split}/{self.subset})'
 
     def scan_raw_infos(self) -> Tuple[List[Dict[str, Any]], SkippedFrames]:
         """Parse the split file, one record per line.
@@ -121,8 +142,12 @@ class ApolloLaneDataset(BaseLaneDataset):
             [task[0] for task in tasks], self.skip_invalid, self.num_workers)
 
     def check_info_metainfo(self, metainfo: Dict[str, Any]) -> None:
-        """The info file must hold this dataset's split and subset."""
-        for field, expected in (('split', self.split), ('subset', self.subset)):
+        """The info file must hold this dataset's split, subset and split-file folder (info
+        files without ``splits_dir`` were made from ``data_splits``)."""
+        metainfo = dict(metainfo)
+        metainfo.setdefault('splits_dir', 'data_splits')
+        for field, expected in (('split', self.split), ('subset', self.subset),
+                                ('splits_dir', self.splits_dir)):
             if metainfo.get(field) != expected:
                 raise LaneDataError(f'{self.ann_file}: field "metainfo.{field}" is '
                                     f'{metainfo.get(field)!r} but the dataset was built with '

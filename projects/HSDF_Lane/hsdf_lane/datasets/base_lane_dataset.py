@@ -4,6 +4,9 @@
 * Two ways to start: ``ann_file`` (an info file from ``tools/create_data.py``: mmengine's
   ``{metainfo, data_list}`` with parsed ground-frame lanes, no JSON parsing at start-up) or a scan
   of the raw annotations (parsed with a progress bar, optionally in worker processes).
+  ``ann_file='auto'`` (the real-data configs) takes the info file ``tools/create_data.py`` writes
+  into the data root under its default name (:meth:`BaseLaneDataset.default_info_file`) when it
+  is there and scans otherwise; the log says which.
 * Bad data: every invalid frame raises :class:`LaneDataError` naming the file and field, or with
   ``skip_invalid=True`` is logged, counted in :attr:`skipped_frames` and reported at the end of
   loading. ``check_files=True`` also checks at start-up that each image exists and is not
@@ -32,6 +35,9 @@ from ..registry import TRANSFORMS
 from ..structures.bev_grid import BEVGrid
 from .info_collection import SkippedFrames, record_invalid_frame, report_skipped
 from .lane_parsing import INFO_VERSION, LaneDataError, merge_curb_labels, unpack_lanes
+
+#: ``ann_file`` value that takes the default info file when present (module docstring).
+AUTO_ANN_FILE = 'auto'
 
 
 def read_npy_shape(path: str) -> Tuple[int, ...]:
@@ -69,7 +75,8 @@ class BaseLaneDataset(BaseDataset):
         drop_invisible_points (bool): when scanning raw annotations, drop lane points with
             visibility <= 0 (never read by the targets or the evaluator). Defaults to False.
         num_workers (int): processes used to scan raw annotations. Defaults to 0.
-        **kwargs: :class:`mmengine.dataset.BaseDataset` arguments (``ann_file``, ``data_root``,
+        **kwargs: :class:`mmengine.dataset.BaseDataset` arguments (``ann_file``: an info file,
+            ``''`` to scan, or ``'auto'``, see the module docstring; ``data_root``,
             ``data_prefix``, ``pipeline``, ``test_mode``, ``indices``, ...).
     """
 
@@ -97,6 +104,8 @@ class BaseLaneDataset(BaseDataset):
         self.num_load_skipped = 0
         self._load_failure: Optional[str] = None
         transforms = [TRANSFORMS.build(t) if isinstance(t, dict) else t for t in pipeline or []]
+        if kwargs.get('ann_file') == AUTO_ANN_FILE:
+            kwargs['ann_file'] = self._find_info_file(kwargs.get('data_root') or '')
         super().__init__(pipeline=transforms, **kwargs)
         # Metrics read it from dataset_meta (OpenLaneMetric resolves its lists against it).
         self._metainfo['data_root'] = self.data_root
@@ -106,7 +115,23 @@ class BaseLaneDataset(BaseDataset):
         """Number of frames skipped as invalid while loading."""
         return len(self.skipped_frames)
 
+    def _find_info_file(self, data_root: str) -> str:
+        """``ann_file='auto'``: the default info file in ``data_root`` if it exists, else ''."""
+        path = osp.join(data_root, self.default_info_file())
+        if osp.isfile(path):
+            print_log(f'{self.describe()}: ann_file=auto: using the info file {path}',
+                      logger='current')
+            return path
+        print_log(f'{self.describe()}: ann_file=auto: no info file {path} (make it with '
+                  'tools/create_data.py): parsing the annotations', logger='current')
+        return ''
+
     # ------------------------------------------------------------- subclass hooks
+    def default_info_file(self) -> str:
+        """Name of this dataset's info file as ``tools/create_data.py`` writes it (relative to
+        the data root), which ``ann_file='auto'`` looks for."""
+        raise NotImplementedError(f'{type(self).__name__} must implement default_info_file')
+
     def scan_raw_infos(self) -> Tuple[List[Dict[str, Any]], SkippedFrames]:
         """Parse the raw annotations (no info file); returns raw infos and skipped frames."""
         raise NotImplementedError(f'{type(self).__name__} must implement scan_raw_infos')

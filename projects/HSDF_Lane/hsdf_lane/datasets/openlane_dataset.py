@@ -15,6 +15,11 @@ OPENLANE_SPLITS = ('training', 'validation')
 OPENLANE_VERSIONS = ('lane3d_1000', 'lane3d_300')
 
 
+def openlane_info_path(out_dir: str, version: str, split: str) -> str:
+    """Path of the info file of one version and split: ``openlane_<version>_infos_<split>.pkl``."""
+    return osp.join(out_dir, f'openlane_{version}_infos_{split}.pkl')
+
+
 def parse_openlane_task(task: Tuple[str, str], drop_invisible_points: bool) -> Dict[str, Any]:
     """Worker function: ``(json_path, file_path)`` -> raw info."""
     json_path, file_path = task
@@ -73,6 +78,8 @@ class OpenLaneDataset(BaseLaneDataset):
         version (str): ``'lane3d_1000'`` or ``'lane3d_300'``. Defaults to ``'lane3d_1000'``.
         ann_file (str): info file from ``tools/create_data.py openlane`` (relative to
             ``data_root`` or absolute). Empty: scan and parse the JSONs (with a progress bar).
+            ``'auto'``: ``openlane_<version>_infos_<split>.pkl`` in ``data_root`` if it
+            exists, else scan.
         scenario_list (str, optional): a scenario frame list, e.g.
             ``'lane3d_1000/test/1000_curve.txt'`` (relative to ``data_root`` or absolute); only
             its frames are used, in its order. Frames the list names that are missing are
@@ -113,6 +120,10 @@ class OpenLaneDataset(BaseLaneDataset):
         if data_prefix is None:
             data_prefix = dict(img='images', height_map='')
         super().__init__(data_root=data_root, ann_file=ann_file, data_prefix=data_prefix, **kwargs)
+
+    def default_info_file(self) -> str:
+        """``openlane_<version>_infos_<split>.pkl`` (``ann_file='auto'``)."""
+        return openlane_info_path('', self.version, self.split)
 
     def describe(self) -> str:
         """Short name used in log messages."""

@@ -9,13 +9,8 @@ from typing import List, Sequence
 from mmengine.logging import print_log
 
 from ..info_collection import collect_infos, write_info_file
-from ..openlane_dataset import (OPENLANE_SPLITS, OPENLANE_VERSIONS, parse_openlane_task,
-                                scan_openlane_annotations)
-
-
-def openlane_info_path(out_dir: str, version: str, split: str) -> str:
-    """Path of the info file of one version and split: ``openlane_<version>_infos_<split>.pkl``."""
-    return osp.join(out_dir, f'openlane_{version}_infos_{split}.pkl')
+from ..openlane_dataset import (OPENLANE_SPLITS, OPENLANE_VERSIONS, openlane_info_path,
+                                parse_openlane_task, scan_openlane_annotations)
 
 
 def create_openlane_infos(root_path: str,
