@@ -155,11 +155,12 @@ def fix_in_process_loaders(cfg) -> None:
 
 
 #: Metrics that can write predictions instead of scoring (``format_only``, ``outfile_prefix``).
-FORMAT_ONLY_METRICS = ('OpenLaneMetric', )
+FORMAT_ONLY_METRICS = ('OpenLaneMetric', 'ApolloLaneMetric')
 
 
 def set_format_only(cfg, out_dir: str) -> None:
-    """Make the test evaluator write official prediction files to ``out_dir`` and score nothing.
+    """Make the test evaluator write official prediction files to ``out_dir`` and score nothing
+    (``OpenLaneMetric``: one JSON per frame; ``ApolloLaneMetric``: ``out_dir/apollo_pred.json``).
 
     Metrics that cannot (e.g. ``HeightMapMetric``, which needs GT) are dropped.
     """

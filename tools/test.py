@@ -5,7 +5,8 @@ Examples:
     python tools/test.py CONFIG work_dirs/xxx/epoch_24.pth
     bash tools/dist_test.sh CONFIG CHECKPOINT 8
     python tools/test.py CONFIG CKPT --format-only --out-dir work_dirs/predictions
-        # official prediction JSONs, no scoring; the same with --cfg-options:
+        # official prediction files (OpenLane: one JSON per frame; Apollo-Sim: apollo_pred.json,
+        # the JSONL of tools/eval_apollo.py), no scoring; the same with --cfg-options:
         # test_evaluator.0.format_only=True test_evaluator.0.outfile_prefix=work_dirs/predictions
 """
 import argparse
@@ -18,8 +19,9 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('config', help='test config file path')
     parser.add_argument('checkpoint', help='checkpoint file')
     parser.add_argument('--format-only', action='store_true',
-                        help='write official OpenLane prediction JSONs to --out-dir instead of '
-                        'scoring (metrics that need GT are not run)')
+                        help='write official prediction files to --out-dir instead of scoring '
+                        '(OpenLane JSONs, Apollo-Sim apollo_pred.json; metrics that need GT are '
+                        'not run)')
     parser.add_argument('--out-dir', help='output folder of --format-only')
     parser.add_argument('--show-dir', help='write the figure of every --show-interval-th frame '
                         '(LaneVisualizationHook) to <work_dir>/<timestamp>/SHOW_DIR')

@@ -1,11 +1,17 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""ApolloLaneMetric end to end on two hand-made frames, and its fast-path report."""
+"""ApolloLaneMetric end to end on two hand-made frames, its fast-path report, and its
+``format_only`` file scored by ``tools/eval_apollo.py`` on the Apollo-Sim evaluation fixture."""
+import json
 import logging
+import os.path as osp
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from mmengine.logging import MMLogger
 
+from projects.HSDF_Lane.hsdf_lane.datasets import ApolloLaneDataset
 from projects.HSDF_Lane.hsdf_lane.evaluation import ApolloLaneMetric
 from projects.HSDF_Lane.hsdf_lane.registry import METRICS
 
@@ -60,3 +66,62 @@ def test_fast_path_counts_are_logged_once_per_evaluation():
     assert lines == ['ApolloLaneMetric: fast-path fallbacks: none; evaluation branches: '
                      'assignment_unique 2']
     assert not any(record.levelno >= logging.WARNING for record in logged)
+
+
+FIXTURE = osp.join(osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__)))), 'data',
+                   'apollo_eval')
+REPO_ROOT = osp.dirname(osp.dirname(FIXTURE))
+
+
+def _fixture_samples():
+    """The fixture's frames as a test run hands them to the metric: GT from the dataset (its
+    split file is the fixture's test.json), predictions from the fixture's pred.json."""
+    dataset = ApolloLaneDataset(data_root=FIXTURE, split_file=osp.join(FIXTURE, 'test.json'),
+                                subset='test', check_files=False, with_height_map=False)
+    with open(osp.join(FIXTURE, 'pred.json')) as handle:
+        preds = {line['raw_file']: line for line in map(json.loads, handle)}
+    samples = []
+    for index in range(len(dataset)):
+        info = dataset.get_data_info(index)
+        pred = preds[info['file_path']]
+        samples.append(
+            dict(file_path=info['file_path'],
+                 gt_lanes_3d=dict(points=info['lanes_3d'], visibility=info['lane_visibility']),
+                 pred_lanes_3d=dict(points=[np.array(lane) for lane in pred['laneLines']],
+                                    scores=np.array(pred['laneLines_prob']))))
+    return samples
+
+
+def test_format_only_file_gives_the_metric_numbers_with_eval_apollo(tmp_path):
+    samples = _fixture_samples()
+    assert len(samples) == 200
+    scored = ApolloLaneMetric()
+    scored.process({}, samples)
+    metrics = scored.evaluate(len(samples))
+    writer = ApolloLaneMetric(format_only=True, outfile_prefix=str(tmp_path / 'pred'))
+    writer.process({}, [dict(sample, gt_lanes_3d=None) for sample in samples])  # no GT needed
+    assert writer.evaluate(len(samples)) == {}
+    pred_file = tmp_path / 'pred' / 'apollo_pred.json'
+    assert sum(1 for _ in open(pred_file)) == 200
+    done = subprocess.run([
+        sys.executable, 'tools/eval_apollo.py', '--gt-file', osp.join(FIXTURE, 'test.json'),
+        '--pred-file', str(pred_file), '--out', str(tmp_path / 'eval.json')
+    ], cwd=REPO_ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    with open(tmp_path / 'eval.json') as handle:
+        cli = json.load(handle)
+    with open(osp.join(FIXTURE, 'official_results.json')) as handle:
+        official = json.load(handle)
+    assert metrics['apollo/AP'] == pytest.approx(official['laneline_AP'], abs=1e-6)
+    assert metrics['apollo/prob_threshold'] == pytest.approx(official['max_F_prob_th'])
+    for key in ('AP', 'F1', 'recall', 'precision', 'prob_threshold', 'x_error_close',
+                'x_error_far', 'z_error_close', 'z_error_far', 'gt_count', 'pred_count',
+                'match_count'):
+        assert cli[key] == pytest.approx(metrics[f'apollo/{key}'], rel=1e-9, abs=1e-12), key
+        if key in official:
+            assert cli[key] == pytest.approx(official[key], abs=1e-6), key
+
+
+def test_format_only_needs_an_output_folder():
+    with pytest.raises(ValueError, match='format_only=True needs outfile_prefix'):
+        ApolloLaneMetric(format_only=True)

@@ -1,5 +1,8 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """``ApolloLaneMetric``: the Gen-LaneNet Apollo-Sim protocol with AP over 19 thresholds."""
+import json
+import os
+import os.path as osp
 from collections import OrderedDict
 from typing import Dict, Optional, Sequence
 
@@ -28,9 +31,15 @@ class ApolloLaneMetric(BaseMetric):
     centre lines, which this model does not predict). The evaluation core's fast-path
     counters are logged once per evaluation (``docs/evaluation.md``, "Fast-path report").
 
+    With ``format_only`` nothing is scored: the predictions are written to
+    ``<outfile_prefix>/apollo_pred.json`` in the Gen-LaneNet JSONL format (``raw_file``,
+    ``laneLines``, ``laneLines_prob``), the file ``tools/eval_apollo.py --pred-file`` reads.
+
     Args:
         thresholds (Sequence[float], optional): probability thresholds; defaults to
             ``linspace(0.05, 0.95, 19)``.
+        format_only (bool): only write the prediction file (no GT needed). Defaults to False.
+        outfile_prefix (str, optional): output directory of ``format_only``.
         collect_device (str): ``'cpu'`` or ``'gpu'``.
         prefix (str, optional): metric-name prefix; defaults to ``'apollo'``.
     """
@@ -39,9 +48,15 @@ class ApolloLaneMetric(BaseMetric):
 
     def __init__(self,
                  thresholds: Optional[Sequence[float]] = None,
+                 format_only: bool = False,
+                 outfile_prefix: Optional[str] = None,
                  collect_device: str = 'cpu',
                  prefix: Optional[str] = None) -> None:
         super().__init__(collect_device=collect_device, prefix=prefix)
+        if format_only and not outfile_prefix:
+            raise ValueError('ApolloLaneMetric: format_only=True needs outfile_prefix')
+        self.format_only = format_only
+        self.outfile_prefix = outfile_prefix
         self.thresholds = np.asarray(APOLLO_PROB_THRESHOLDS if thresholds is None else thresholds,
                                      dtype=np.float64)
 
@@ -59,6 +74,12 @@ class ApolloLaneMetric(BaseMetric):
             instances = sample_field(sample, 'pred_lanes_3d', name)
             pred = lane_points(instances, 'pred_lanes_3d', name)
             scores = lane_vector(instances, 'scores', 'pred_lanes_3d', name, len(pred))
+            if self.format_only:
+                self.results.append(
+                    dict(key=frame_key(name), raw_file=name,
+                         laneLines=[np.asarray(lane, dtype=np.float64).tolist() for lane in pred],
+                         laneLines_prob=np.asarray(scores, dtype=np.float64).tolist()))
+                continue
             gt_points, gt_vis, _ = gt_lanes(sample, name, with_labels=False)
             per_threshold = evaluate_apollo_frame_thresholds(gt_points,
                                                              gt_vis,
@@ -82,9 +103,23 @@ class ApolloLaneMetric(BaseMetric):
         if len(unique) < len(results):
             print_log(f'ApolloLaneMetric: dropped {len(results) - len(unique)} repeated frames',
                       logger='current')
+        if self.format_only:
+            self._write_predictions(list(unique.values()))
+            return {}
         log_fast_path_counts('ApolloLaneMetric', (item['counts'] for item in unique.values()))
         accumulators = [OpenLaneAccumulator() for _ in self.thresholds]
         for item in unique.values():
             for accumulator, result in zip(accumulators, item['results']):
                 accumulator.add(result)
         return summarize_apollo(accumulators, self.thresholds)
+
+    def _write_predictions(self, results: list) -> None:
+        """One Gen-LaneNet JSONL line per frame to ``<outfile_prefix>/apollo_pred.json``."""
+        os.makedirs(self.outfile_prefix, exist_ok=True)
+        path = osp.join(self.outfile_prefix, 'apollo_pred.json')
+        with open(path, 'w', encoding='utf-8') as handle:
+            for item in results:
+                fields = ('raw_file', 'laneLines', 'laneLines_prob')
+                handle.write(json.dumps({key: item[key] for key in fields}) + '\n')
+        print_log(f'ApolloLaneMetric: wrote the predictions of {len(results)} frames to {path}',
+                  logger='current')
