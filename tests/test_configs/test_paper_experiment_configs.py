@@ -33,7 +33,9 @@ def _bev_targets(pipeline):
 @pytest.mark.parametrize('path', REAL_DATA, ids=lambda p: Path(p).name)
 def test_real_data_configs_start_from_imagenet(path):
     backbone = _load(path).model.backbone
-    assert backbone.init_cfg == dict(type='Pretrained', checkpoint='torchvision://resnet50')
+    # torchvision's ImageNet ResNet-50 (IMAGENET1K_V1) by URL: no torchvision import needed
+    assert backbone.init_cfg == dict(
+        type='Pretrained', checkpoint='https://download.pytorch.org/models/resnet50-0676ba61.pth')
 
 
 def test_demo_trains_from_scratch_with_the_official_loss_details():

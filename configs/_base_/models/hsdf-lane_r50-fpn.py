@@ -1,7 +1,7 @@
 # HSDF-Lane with FPN (the paper's HSDF-Lane-dagger): ResNet-50 C3-C5 -> FPN P3-P5 at 256 channels;
 # P3 feeds the HSDF sampling and the 2D head, all three levels feed a 4-layer transformer
 # (see docs/paper_experiments.md). Same losses, initialisation and paper/official switches as
-# hsdf-lane_r50.py (the FPN backbone runs all four ResNet stages from torchvision://resnet50).
+# hsdf-lane_r50.py (the FPN backbone runs all four ResNet stages of the same ImageNet ResNet-50).
 _base_ = ['./hsdf-lane_r50.py']
 embed_dims = 256
 model = dict(

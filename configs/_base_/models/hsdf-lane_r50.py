@@ -10,13 +10,18 @@
 # the official hinge distances 1 and 10 are kept), weights 5/60/1, 2D 3/0.5, geometry
 # 10 * (render + field + 0.1 eikonal), heatmap 5 * Gaussian focal. The official code's pos_weight
 # 10, all-pixel offset averaging and unsquared hinges are in hsdf-lane_official-switches.py.
-# The backbone starts from ImageNet (torchvision://resnet50, downloaded by mmengine on first use);
-# offline: --cfg-options model.backbone.init_cfg.checkpoint=/path/to/resnet50.pth (a local
-# torchvision state dict) or model.backbone.init_cfg=None (from scratch).
+# The backbone starts from torchvision's ImageNet ResNet-50 (IMAGENET1K_V1, the weights the
+# official code's resnet50(pretrained=True) loads), named by its URL so that no torchvision is
+# needed: mmengine downloads it with torch.hub into $TORCH_HOME/hub/checkpoints/ (default
+# ~/.cache/torch/hub/checkpoints/resnet50-0676ba61.pth) on the first init_weights() and reads
+# it from there afterwards. Offline: put the file there, or
+# --cfg-options model.backbone.init_cfg.checkpoint=/path/to/resnet50-0676ba61.pth, or
+# model.backbone.init_cfg=None (from scratch); docs/paper_experiments.md.
 # The grid, the input size and the 2D head's output size come from the experiment config
 # (configs/_base_/bev_geometry.py).
 _base_ = ['./hsdf-view-transform.py']
 embed_dims = 1024
+imagenet_resnet50 = 'https://download.pytorch.org/models/resnet50-0676ba61.pth'
 model = dict(
     type='HSDFLane',
     data_preprocessor=dict(
@@ -33,7 +38,7 @@ model = dict(
         norm_cfg=dict(type='BN', requires_grad=True),
         norm_eval=False,
         style='pytorch',
-        init_cfg=dict(type='Pretrained', checkpoint='torchvision://resnet50')),
+        init_cfg=dict(type='Pretrained', checkpoint=imagenet_resnet50)),
     hsdf_feature_level=0,
     view_transform={{_base_.view_transform}},
     heatmap_head=dict(

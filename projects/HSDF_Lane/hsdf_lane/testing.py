@@ -21,7 +21,7 @@ def get_model_cfg(model_base: str = 'hsdf-lane_r50.py', official: bool = False,
     """The ``model`` config of a model base with the geometry pushed in.
 
     Tests and benchmarks build models offline: the backbone's ImageNet initialisation
-    (``torchvision://resnet50`` in the model bases) is removed unless ``pretrained``.
+    (torchvision's ImageNet ResNet-50 in the model bases) is removed unless ``pretrained``.
 
     Args:
         model_base (str): file under ``configs/_base_/models/``.
