@@ -9,7 +9,12 @@ NODE_RANK=${NODE_RANK:-0}
 PORT=${PORT:-29500}
 MASTER_ADDR=${MASTER_ADDR:-"127.0.0.1"}
 REPO_ROOT="$(cd "$(dirname "$0")/.." && pwd)"
-PYTHON=${PYTHON:-python}
+# The interpreter: $PYTHON if set, else the project's virtual environment (.venv of the repository,
+# where tools/setup_env.sh puts it) if present, else python3 from PATH.
+VENV_PYTHON="${REPO_ROOT}/.venv/bin/python"
+if [[ -z "${PYTHON:-}" ]]; then
+  if [[ -x "$VENV_PYTHON" ]]; then PYTHON="$VENV_PYTHON"; else PYTHON=python3; fi
+fi
 PYTHONPATH="${REPO_ROOT}${PYTHONPATH:+:${PYTHONPATH}}" \
 "$PYTHON" -m torch.distributed.run \
     --nnodes="$NNODES" --node_rank="$NODE_RANK" --master_addr="$MASTER_ADDR" \

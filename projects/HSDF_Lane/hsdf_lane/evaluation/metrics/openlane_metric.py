@@ -102,7 +102,10 @@ class OpenLaneMetric(BaseMetric):
         for name, path in self.scenario_lists.items():
             if not osp.isfile(path):
                 raise ValueError(f'OpenLaneMetric: scenario list {name!r} ({path}, resolved to '
-                                 f'{osp.abspath(path)}; data_root {self.root!r}) not found')
+                                 f'{osp.abspath(path)}; data_root {self.root!r}) not found; '
+                                 'evaluate without scenario lists with scenario_lists=None '
+                                 '(--cfg-options val_evaluator.0.scenario_lists=None '
+                                 'test_evaluator.0.scenario_lists=None)')
 
     def _predictions(self, sample: dict, name: str):
         instances = sample_field(sample, 'pred_lanes_3d', name)
