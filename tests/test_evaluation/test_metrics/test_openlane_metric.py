@@ -106,8 +106,15 @@ def test_scenario_lists_resolve_against_the_dataset_root(samples, tmp_path):
     missing = OpenLaneMetric(scenario_lists=dict(curve='none.txt'))
     missing.dataset_meta = dict(data_root=str(tmp_path))
     missing.process({}, samples)
-    with pytest.raises(ValueError, match=f'resolved to {tmp_path}/none.txt'):
+    with pytest.raises(ValueError, match=f'resolved to {tmp_path}/none.txt') as error:
         missing.evaluate(2)
+    # the message names the option that turns the lists off, as a --cfg-options override
+    assert 'scenario_lists=None (--cfg-options val_evaluator.0.scenario_lists=None' in str(
+        error.value)
+    unlisted = OpenLaneMetric(scenario_lists=None)  # what the message says to set
+    unlisted.dataset_meta = dict(data_root=str(tmp_path))
+    unlisted.process({}, samples)
+    assert unlisted.evaluate(2)['openlane/frames'] == 2
 
 
 def test_unevaluated_scenario_frames_warn_once_and_empty_scenarios_are_left_out(
