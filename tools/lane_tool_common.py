@@ -178,6 +178,32 @@ def set_format_only(cfg, out_dir: str) -> None:
     cfg.test_evaluator = kept
 
 
+def set_lanes_only(cfg) -> None:
+    """Evaluate lanes without dense height maps: the validation and test datasets get
+    ``with_height_map=False`` (no height-map path, no start-up check of the files), their
+    pipelines lose ``LoadLaneHeightMap`` and the evaluators lose ``HeightMapMetric``."""
+    from mmengine.logging import print_log
+    for loader in LOADERS[1:]:
+        for dataset in _datasets(cfg.get(loader, {}).get('dataset')):
+            if 'dataset' in dataset or 'datasets' in dataset:
+                continue
+            dataset['with_height_map'] = False
+            if dataset.get('pipeline') is not None:
+                dataset['pipeline'] = [
+                    step for step in dataset['pipeline']
+                    if not str(step.get('type', '')).endswith('LoadLaneHeightMap')
+                ]
+    for name in EVALUATORS:
+        metrics = _evaluator_metrics(cfg.get(name))
+        kept = [m for m in metrics if not str(m.get('type', '')).endswith('HeightMapMetric')]
+        if metrics and not kept:
+            raise ValueError(f'--lanes-only: {name} has no metric besides HeightMapMetric')
+        if len(kept) < len(metrics):
+            cfg[name] = kept
+    print_log('--lanes-only: no height maps are read and HeightMapMetric is not run',
+              logger='current')
+
+
 def resume_checkpoint(resume: str, work_dir: str):
     """The checkpoint for ``--resume`` (``'auto'``: the newest readable one of the work dir).
 

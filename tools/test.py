@@ -8,10 +8,12 @@ Examples:
         # official prediction files (OpenLane: one JSON per frame; Apollo-Sim: apollo_pred.json,
         # the JSONL of tools/eval_apollo.py), no scoring; the same with --cfg-options:
         # test_evaluator.0.format_only=True test_evaluator.0.outfile_prefix=work_dirs/predictions
+    python tools/test.py CONFIG CKPT --lanes-only
+        # lane metrics only, for a data root without the dense height maps
 """
 import argparse
 
-from lane_tool_common import add_common_args, load_config, set_format_only
+from lane_tool_common import add_common_args, load_config, set_format_only, set_lanes_only
 
 
 def parse_args() -> argparse.Namespace:
@@ -23,6 +25,9 @@ def parse_args() -> argparse.Namespace:
                         '(OpenLane JSONs, Apollo-Sim apollo_pred.json; metrics that need GT are '
                         'not run)')
     parser.add_argument('--out-dir', help='output folder of --format-only')
+    parser.add_argument('--lanes-only', action='store_true',
+                        help='evaluate lanes without dense height maps: no height map is read '
+                        'and HeightMapMetric is not run (docs/evaluation.md)')
     parser.add_argument('--show-dir', help='write the figure of every --show-interval-th frame '
                         '(LaneVisualizationHook) to <work_dir>/<timestamp>/SHOW_DIR')
     parser.add_argument('--show-interval', type=int, default=1,
@@ -58,6 +63,8 @@ def main() -> None:
     args = parse_args()
     cfg = load_config(args)
     cfg.load_from = args.checkpoint
+    if args.lanes_only:
+        set_lanes_only(cfg)
     if args.format_only:
         set_format_only(cfg, args.out_dir)
     if args.show_dir or args.show:

@@ -1,6 +1,6 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """tools/lane_tool_common.py: --data-root, the schedule that follows max_epochs, num_workers=0,
---format-only, and the config of the tools that take only --cfg-options / --data-root
+--format-only, --lanes-only, and the config of the tools that take only --cfg-options / --data-root
 (``--help`` of every tool: test_tool_help.py)."""
 import argparse
 import sys
@@ -12,6 +12,7 @@ import lane_tool_common as common  # noqa: E402
 
 DEMO = str(REPO_ROOT / 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py')
 PAPER = str(REPO_ROOT / 'configs/hsdf_lane/hsdf-lane_r50_8xb4-24e_openlane-1000.py')
+APOLLO = str(REPO_ROOT / 'configs/hsdf_lane/hsdf-lane_r50_8xb4-100e_apollo-standard.py')
 
 
 def _load(path, *options, data_root=None):
@@ -69,6 +70,28 @@ def test_format_only_keeps_the_openlane_metric(tmp_path):
     assert [metric.type for metric in cfg.test_evaluator] == ['OpenLaneMetric']
     assert cfg.test_evaluator[0].format_only is True
     assert cfg.test_evaluator[0].outfile_prefix == str(tmp_path)
+
+
+def test_format_only_keeps_the_apollo_metric(tmp_path):
+    cfg = _load(APOLLO)
+    common.set_format_only(cfg, str(tmp_path))
+    assert [metric.type for metric in cfg.test_evaluator] == ['ApolloLaneMetric']
+    assert cfg.test_evaluator[0].format_only is True
+
+
+def test_lanes_only_reads_no_height_maps_and_drops_the_height_metric():
+    for path, lane_metric in ((PAPER, 'OpenLaneMetric'), (APOLLO, 'ApolloLaneMetric')):
+        cfg = _load(path)
+        assert 'LoadLaneHeightMap' in [t.type for t in cfg.test_dataloader.dataset.pipeline]
+        common.set_lanes_only(cfg)
+        for loader in ('val_dataloader', 'test_dataloader'):
+            dataset = cfg[loader].dataset
+            assert dataset.with_height_map is False
+            assert [t.type for t in dataset.pipeline] == [
+                'LoadLaneImageFromFile', 'LaneResize', 'PackLaneInputs']
+        for evaluator in ('val_evaluator', 'test_evaluator'):
+            assert [metric.type for metric in cfg[evaluator]] == [lane_metric]
+        assert 'LoadLaneHeightMap' in [t.type for t in cfg.train_dataloader.dataset.pipeline]
 
 
 def test_config_only_tools_get_overrides_but_no_launcher_or_work_dir(tmp_path):
