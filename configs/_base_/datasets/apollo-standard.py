@@ -1,5 +1,9 @@
-# Apollo-Sim 3D lanes (Gen-LaneNet), official split files data_splits/<split>/{train,test}.json,
-# height maps map/<folder>/<id>.npy. Images are 1920 x 1080 with a fixed K.
+# Apollo-Sim 3D lanes (Gen-LaneNet), the Gen-LaneNet split files
+# data_splits/<split>/{train,test}.json (splits_dir; a config on the HSDF-Lane authors' splits,
+# which tools/create_data.py apollo --split-source authors writes, sets
+# dataset=dict(splits_dir='authors_splits') in each loader), height maps map/<folder>/<id>.npy.
+# Images are 1920 x 1080 with a fixed K. ann_file='auto' takes the info file of
+# tools/create_data.py apollo from the data root when it is there (see openlane-1000.py).
 _base_ = ['./openlane-1000.py']
 dataset_type = 'ApolloLaneDataset'
 data_root = 'data/apollo/'
@@ -14,11 +18,13 @@ train_pipeline = [
 ]
 train_dataloader = dict(
     dataset=dict(_delete_=True, type=dataset_type, data_root=data_root, split=apollo_split,
-                 subset='train', bev_grid={{_base_.bev_grid}},
+                 subset='train', splits_dir='data_splits', ann_file='auto',
+                 bev_grid={{_base_.bev_grid}},
                  pipeline=train_pipeline))
 val_dataloader = dict(
     dataset=dict(_delete_=True, type=dataset_type, data_root=data_root, split=apollo_split,
-                 subset='test', bev_grid={{_base_.bev_grid}},
+                 subset='test', splits_dir='data_splits', ann_file='auto',
+                 bev_grid={{_base_.bev_grid}},
                  pipeline={{_base_.test_pipeline}}, test_mode=True))
 test_dataloader = val_dataloader
 val_evaluator = [

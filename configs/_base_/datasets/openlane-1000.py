@@ -2,7 +2,9 @@
 # Layout under data_root: images/, lane3d_1000/{training,validation,test}/, heightmap_training/,
 # heightmap_validation/. Build info files once with
 #   python tools/create_data.py openlane --root-path data/openlane --out-dir data/openlane
-# and set ann_file (below) to start in seconds instead of parsing every JSON.
+# to start in seconds instead of parsing every JSON: ann_file='auto' takes
+# openlane_<version>_infos_<split>.pkl from the data root when it is there and parses the JSONs
+# otherwise (the log says which); ann_file='' always parses, a path names an info file.
 _base_ = ['../bev_geometry.py']
 dataset_type = 'OpenLaneDataset'
 data_root = 'data/openlane/'
@@ -43,7 +45,7 @@ train_dataloader = dict(
         data_root=data_root,
         version=version,
         split='training',
-        ann_file='',
+        ann_file='auto',
         bev_grid={{_base_.bev_grid}},
         pipeline=train_pipeline))
 val_dataloader = dict(
@@ -57,7 +59,7 @@ val_dataloader = dict(
         data_root=data_root,
         version=version,
         split='validation',
-        ann_file='',
+        ann_file='auto',
         bev_grid={{_base_.bev_grid}},
         pipeline=test_pipeline,
         test_mode=True))
