@@ -216,6 +216,9 @@ def test_real_data_page_runs_as_written(tmp_path):
     assert {'openlane/F1', 'openlane/curve/frames', 'height_map/MAE'} <= set(full)
     lanes_only = metrics[by_text('openlane-1000.py', '--lanes-only')[0]]
     assert 'openlane/F1' in lanes_only and not any('height_map' in key for key in lanes_only)
+    lane_keys = [key for key in full if key.startswith('openlane/')]
+    assert lane_keys and all(lanes_only[key] == pytest.approx(full[key], nan_ok=True)
+                             for key in lane_keys)  # the height maps do not change the lanes
 
     # Apollo-Sim: --format-only + eval_apollo.py give the numbers of test.py
     scored = metrics[by_text('apollo-standard.py', 'tools/test.py')[0]]
