@@ -68,9 +68,8 @@ def test_fast_path_counts_are_logged_once_per_evaluation():
     assert not any(record.levelno >= logging.WARNING for record in logged)
 
 
-FIXTURE = osp.join(osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__)))), 'data',
-                   'apollo_eval')
-REPO_ROOT = osp.dirname(osp.dirname(FIXTURE))
+REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__)))))
+FIXTURE = osp.join(REPO_ROOT, 'tests', 'data', 'apollo_eval')
 
 
 def _fixture_samples():
@@ -117,7 +116,8 @@ def test_format_only_file_gives_the_metric_numbers_with_eval_apollo(tmp_path):
     for key in ('AP', 'F1', 'recall', 'precision', 'prob_threshold', 'x_error_close',
                 'x_error_far', 'z_error_close', 'z_error_far', 'gt_count', 'pred_count',
                 'match_count'):
-        assert cli[key] == pytest.approx(metrics[f'apollo/{key}'], rel=1e-9, abs=1e-12), key
+        # the dataset keeps lanes in float32, the CLI reads the GT file in float64
+        assert cli[key] == pytest.approx(metrics[f'apollo/{key}'], rel=1e-6, abs=1e-9), key
         if key in official:
             assert cli[key] == pytest.approx(official[key], abs=1e-6), key
 

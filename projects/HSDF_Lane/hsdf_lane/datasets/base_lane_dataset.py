@@ -116,12 +116,14 @@ class BaseLaneDataset(BaseDataset):
         return len(self.skipped_frames)
 
     def _find_info_file(self, data_root: str) -> str:
-        """``ann_file='auto'``: the default info file in ``data_root`` if it exists, else ''."""
-        path = osp.join(data_root, self.default_info_file())
+        """``ann_file='auto'``: the default info file (relative to ``data_root``, which
+        mmengine joins) if it exists in ``data_root``, else ''."""
+        name = self.default_info_file()
+        path = osp.join(data_root, name)
         if osp.isfile(path):
             print_log(f'{self.describe()}: ann_file=auto: using the info file {path}',
                       logger='current')
-            return path
+            return name
         print_log(f'{self.describe()}: ann_file=auto: no info file {path} (make it with '
                   'tools/create_data.py): parsing the annotations', logger='current')
         return ''
