@@ -18,7 +18,7 @@ line runs as written plus small-run options (one training iteration on one frame
 process, ``epoch_24.pth`` / ``epoch_100.pth`` read as ``epoch_1.pth``, the ``*_official`` test on
 one frame), and the paper configs
 the page names are those configs with the small model of the CPU demo swapped in (grid 1 m,
-input 192 x 288; the ``*_official`` config is the real one). The ``--lanes-only`` test runs
+input 192 x 288; the ``*_official`` config is the real one, merged into one file). The ``--lanes-only`` test runs
 while the height maps are moved away. Checked on the way: the info files are written and used,
 ``tools/test.py`` reports lane and height metrics, ``--lanes-only`` reports lane metrics only,
 ``tools/test.py --format-only`` + ``tools/eval_apollo.py`` give ``tools/test.py``'s Apollo-Sim
@@ -106,8 +106,8 @@ def make_checkout(tmp: Path, lines) -> Path:
     names = {name for line in lines for name in re.findall(r'configs/hsdf_lane/(\S+\.py)', line)}
     for name in names:
         target = checkout / 'configs' / 'hsdf_lane' / name
-        if name.endswith('_official.py'):
-            target.symlink_to(REPO_ROOT / 'configs' / 'hsdf_lane' / name)
+        if name.endswith('_official.py'):  # merged: its base is the page's other config
+            Config.fromfile(str(REPO_ROOT / 'configs' / 'hsdf_lane' / name)).dump(str(target))
         else:
             small_model_config(REPO_ROOT / 'configs' / 'hsdf_lane' / name, target)
     return checkout
@@ -169,7 +169,8 @@ def test_real_data_page_runs_as_written(tmp_path):
     openlane, downloads = make_stand_ins(tmp_path)
     env = dict(os.environ, OPENLANE=str(openlane), DOWNLOADS=str(downloads),
                PYTHONPATH=str(checkout), OMP_NUM_THREADS='1', CUDA_VISIBLE_DEVICES='',
-               TORCH_HOME=str(tmp_path / 'torch_home'))
+               TORCH_HOME=str(tmp_path / 'torch_home'),
+               PATH=f'{osp.dirname(sys.executable)}:{os.environ["PATH"]}')  # `python`: this one
     outputs, metrics = {}, {}
     for line in lines:
         if line.startswith(('huggingface-cli', 'git clone')):
