@@ -15,15 +15,15 @@ and ``$DOWNLOADS`` pointing at stand-ins:
 The download lines (``huggingface-cli``, ``git clone``) are checked against the expected text
 and not run (their stand-ins are in place). Shell lines run as written; every ``python tools/``
 line runs as written plus small-run options (one training iteration on one frame, loaders in
-process, ``epoch_24.pth`` / ``epoch_100.pth`` read as ``epoch_1.pth``, the ``*_official`` test on
-one frame), and the paper configs
-the page names are those configs with the small model of the CPU demo swapped in (grid 1 m,
-input 192 x 288; the ``*_official`` config is the real one, merged into one file). The ``--lanes-only`` test runs
-while the height maps are moved away. Checked on the way: the info files are written and used,
-``tools/test.py`` reports lane and height metrics, ``--lanes-only`` reports lane metrics only,
-``tools/test.py --format-only`` + ``tools/eval_apollo.py`` give ``tools/test.py``'s Apollo-Sim
-numbers, the authors' splits are written, and the converted checkpoint is tested with the
-BEV-LaneDet protocol (no category accuracy).
+process, ``epoch_24.pth`` / ``epoch_100.pth`` read as ``epoch_1.pth``, the ``*_official`` test
+on one frame), and the paper configs the page names are those configs with the small model of
+the CPU demo swapped in (grid 1 m, input 192 x 288; the ``*_official`` config is the real one,
+merged into one file). The ``--lanes-only`` test runs while the height maps are moved away.
+Checked on the way: the info files are written and used, ``tools/test.py`` reports lane and
+height metrics, ``--lanes-only`` the same lane metrics and no height metric, ``tools/test.py
+--format-only`` + ``tools/eval_apollo.py`` give ``tools/test.py``'s Apollo-Sim numbers, the
+authors' splits are written, and the converted checkpoint is tested with the BEV-LaneDet
+protocol (no category accuracy).
 """
 import glob
 import json
