@@ -118,7 +118,7 @@ def make_stand_ins(tmp: Path):
     generate_synthetic_openlane(str(openlane), 2, 2, seed=3, image_size=(320, 224),
                                 progress=False)
     lists = openlane / 'lane3d_1000' / 'test'
-    shutil.copy(lists / '1000_curve.txt', lists / '1000_intersection.txt')
+    shutil.copy(lists / 'validation.txt', lists / '1000_intersection.txt')  # every frame
     downloads.mkdir()
     with tarfile.open(downloads / 'openlane_heightmap.tar', 'w') as tar:
         for split in ('training', 'validation'):
@@ -214,7 +214,8 @@ def test_real_data_page_runs_as_written(tmp_path):
 
     # OpenLane: lane metrics on the whole set and the lists, height metrics; --lanes-only
     full = metrics[by_text('openlane-1000.py', 'tools/test.py')[0]]
-    assert {'openlane/F1', 'openlane/curve/frames', 'height_map/MAE'} <= set(full)
+    assert {'openlane/F1', 'height_map/MAE'} <= set(full)
+    assert full['openlane/frames'] == full['openlane/intersection/frames'] == 2
     lanes_only = metrics[by_text('openlane-1000.py', '--lanes-only')[0]]
     assert 'openlane/F1' in lanes_only and not any('height_map' in key for key in lanes_only)
     lane_keys = [key for key in full if key.startswith('openlane/')]
