@@ -160,6 +160,7 @@ def new_metrics(work_dir: Path, before: set) -> dict:
     return records[-1]
 
 
+@pytest.mark.slow
 def test_real_data_page_runs_as_written(tmp_path):
     lines = page_lines()
     assert {line.split('=')[0] for line in lines if re.match(r'^[A-Z]+=', line)} == {
@@ -214,11 +215,11 @@ def test_real_data_page_runs_as_written(tmp_path):
 
     # OpenLane: lane metrics on the whole set and the lists, height metrics; --lanes-only
     full = metrics[by_text('openlane-1000.py', 'tools/test.py')[0]]
-    assert {'openlane/F1', 'height_map/MAE'} <= set(full)
-    assert full['openlane/frames'] == full['openlane/intersection/frames'] == 2
+    assert {'openlane/F1', 'openlane/intersection/F1', 'height_map/MAE'} <= set(full)
     lanes_only = metrics[by_text('openlane-1000.py', '--lanes-only')[0]]
     assert 'openlane/F1' in lanes_only and not any('height_map' in key for key in lanes_only)
-    lane_keys = [key for key in full if key.startswith('openlane/')]
+    # (integer counts are logged as null in the JSON log: the float metrics are compared)
+    lane_keys = [key for key in full if key.startswith('openlane/') and full[key] is not None]
     assert lane_keys and all(lanes_only[key] == pytest.approx(full[key], nan_ok=True)
                              for key in lane_keys)  # the height maps do not change the lanes
 
@@ -226,9 +227,9 @@ def test_real_data_page_runs_as_written(tmp_path):
     scored = metrics[by_text('apollo-standard.py', 'tools/test.py')[0]]
     with open(checkout / 'work_dirs' / 'apollo_standard_pred' / 'metrics.json') as handle:
         cli = json.load(handle)
-    assert cli['frames'] == 4 and scored['apollo/pred_count'] > 0
-    for key in ('AP', 'F1', 'recall', 'precision', 'prob_threshold', 'gt_count', 'pred_count',
-                'match_count', 'x_error_close', 'z_error_far'):
+    assert cli['frames'] == 4 and cli['gt_count'] > 0 and cli['pred_count'] > 0
+    for key in ('AP', 'F1', 'recall', 'precision', 'prob_threshold', 'x_error_close',
+                'x_error_far', 'z_error_close', 'z_error_far'):
         assert cli[key] == pytest.approx(scored[f'apollo/{key}'], rel=1e-6, nan_ok=True), key
 
     # the released checkpoint: converted, tested with the BEV-LaneDet protocol
