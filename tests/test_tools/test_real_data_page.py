@@ -230,7 +230,8 @@ def test_real_data_page_runs_as_written(tmp_path):
     assert cli['frames'] == 4 and cli['gt_count'] > 0 and cli['pred_count'] > 0
     for key in ('AP', 'F1', 'recall', 'precision', 'prob_threshold', 'x_error_close',
                 'x_error_far', 'z_error_close', 'z_error_far'):
-        assert cli[key] == pytest.approx(scored[f'apollo/{key}'], rel=1e-6, nan_ok=True), key
+        value = float('nan') if cli[key] is None else cli[key]  # the CLI writes NaN as null
+        assert value == pytest.approx(scored[f'apollo/{key}'], rel=1e-6, nan_ok=True), key
 
     # the released checkpoint: converted, tested with the BEV-LaneDet protocol
     official = metrics[by_text('_official.py', 'tools/test.py')[0]]
