@@ -155,11 +155,12 @@ def fix_in_process_loaders(cfg) -> None:
 
 
 #: Metrics that can write predictions instead of scoring (``format_only``, ``outfile_prefix``).
-FORMAT_ONLY_METRICS = ('OpenLaneMetric', )
+FORMAT_ONLY_METRICS = ('OpenLaneMetric', 'ApolloLaneMetric')
 
 
 def set_format_only(cfg, out_dir: str) -> None:
-    """Make the test evaluator write official prediction files to ``out_dir`` and score nothing.
+    """Make the test evaluator write official prediction files to ``out_dir`` and score nothing
+    (``OpenLaneMetric``: one JSON per frame; ``ApolloLaneMetric``: ``out_dir/apollo_pred.json``).
 
     Metrics that cannot (e.g. ``HeightMapMetric``, which needs GT) are dropped.
     """
@@ -175,6 +176,32 @@ def set_format_only(cfg, out_dir: str) -> None:
         print_log(f'--format-only: not running {dropped} (they score against GT)',
                   logger='current')
     cfg.test_evaluator = kept
+
+
+def set_lanes_only(cfg) -> None:
+    """Evaluate lanes without dense height maps: the validation and test datasets get
+    ``with_height_map=False`` (no height-map path, no start-up check of the files), their
+    pipelines lose ``LoadLaneHeightMap`` and the evaluators lose ``HeightMapMetric``."""
+    from mmengine.logging import print_log
+    for loader in LOADERS[1:]:
+        for dataset in _datasets(cfg.get(loader, {}).get('dataset')):
+            if 'dataset' in dataset or 'datasets' in dataset:
+                continue
+            dataset['with_height_map'] = False
+            if dataset.get('pipeline') is not None:
+                dataset['pipeline'] = [
+                    step for step in dataset['pipeline']
+                    if not str(step.get('type', '')).endswith('LoadLaneHeightMap')
+                ]
+    for name in EVALUATORS:
+        metrics = _evaluator_metrics(cfg.get(name))
+        kept = [m for m in metrics if not str(m.get('type', '')).endswith('HeightMapMetric')]
+        if metrics and not kept:
+            raise ValueError(f'--lanes-only: {name} has no metric besides HeightMapMetric')
+        if len(kept) < len(metrics):
+            cfg[name] = kept
+    print_log('--lanes-only: no height maps are read and HeightMapMetric is not run',
+              logger='current')
 
 
 def resume_checkpoint(resume: str, work_dir: str):

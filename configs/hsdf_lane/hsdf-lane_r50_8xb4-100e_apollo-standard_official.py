@@ -12,6 +12,6 @@ param_scheduler = [
     dict(s, **_base_.official_cosine) if s['type'] == 'CosineAnnealingLR' else s
     for s in _base_.param_scheduler
 ]
-train_dataloader = dict(dataset=dict(split_dir='authors_splits'))
-val_dataloader = dict(dataset=dict(split_dir='authors_splits'))
+train_dataloader = dict(dataset=dict(splits_dir='authors_splits'))
+val_dataloader = dict(dataset=dict(splits_dir='authors_splits'))
 test_dataloader = val_dataloader

@@ -47,7 +47,7 @@ def test_apollo_official_config(name):
     for loader in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
         dataset = cfg[loader].dataset
         assert dataset.type == 'ApolloLaneDataset' and dataset.split == SPLITS[name]
-        assert dataset.split_dir == 'authors_splits'
+        assert dataset.splits_dir == 'authors_splits'
     assert cfg.val_dataloader.dataset.subset == 'test'
     assert sampler.placement == 'fixed_spacing'
 
