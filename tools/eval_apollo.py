@@ -12,11 +12,12 @@ with ``laneLines`` and ``laneLines_prob``. Every frame is scored at the lane-pro
 thresholds 0.05, 0.10, ..., 0.95; the output JSON has ``AP``, and at the threshold of the
 best F (``prob_threshold``): ``F1``, ``recall``, ``precision``, ``x/z_error_close/far``
 (metres) and the raw counts; ``curve`` holds recall, precision and F1 per threshold; plus
-``frames`` and the fast-path report. See ``docs/evaluation.md``.
+``frames``. See ``docs/evaluation.md``.
 
 Only the torch-free core (:mod:`projects.HSDF_Lane.hsdf_lane_core`) is imported.
 """
 import argparse
+import os
 import os.path as osp
 import sys
 
@@ -24,19 +25,17 @@ REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if REPO_ROOT not in sys.path:  # `python tools/x.py` puts tools/, not the root, on sys.path
     sys.path.insert(0, REPO_ROOT)
 
-# One BLAS thread and glibc heap settings, before NumPy is imported (see the function).
-from projects.HSDF_Lane.hsdf_lane_core.cli_process import (  # noqa: E402
-    configure_evaluation_process)
-
-configure_evaluation_process()
+# One BLAS thread per process (set before NumPy is imported): the evaluation's matrices are
+# small and every worker is a process of its own.
+for _variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_variable, '1')
 
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.apollo_files import (  # noqa: E402
     evaluate_apollo_files)
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.cli_output import (  # noqa: E402
     format_table, write_metrics_json)
-from projects.HSDF_Lane.hsdf_lane_core.evaluation.fast_path import format_counts  # noqa: E402
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import (  # noqa: E402
-    OpenLaneInputError)
+    LaneInputError)
 
 RATE_KEYS = ('AP', 'F1', 'recall', 'precision')
 METRE_KEYS = ('x_error_close', 'x_error_far', 'z_error_close', 'z_error_far')
@@ -68,14 +67,13 @@ def main(argv=None) -> int:
                                         args.pred_file,
                                         workers=args.workers,
                                         allow_missing=args.allow_missing)
-    except (OpenLaneInputError, ValueError) as err:
+    except (LaneInputError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
     if metrics['missing_predictions']:
         print(f'note: {metrics["missing_predictions"]} GT frames have no prediction and were '
               'not scored', file=sys.stderr)
     print(format_table(metrics, RATE_KEYS, METRE_KEYS, PLAIN_KEYS))
-    print(format_counts(metrics['fallbacks'], metrics['branches']))
     write_metrics_json(metrics, args.out)
     return 0
 

@@ -13,8 +13,8 @@ same relative paths; ``--test-list`` takes OpenLane's list format (one
 GT JSON is evaluated and every prediction must have a GT. The output JSON has F1, recall,
 precision, category_accuracy (fractions), x/z_error_close/far (metres), the raw sums
 (recall_tp, precision_tp, category_hits, gt_count, pred_count, match_count), frames and the
-fast-path report (``fallbacks``, ``branches``; see ``docs/evaluation.md``). ``--gt-cache`` keeps
-the decoded GT in one ``.npz`` for repeated evaluations against the same GT.
+mode. ``--gt-cache`` keeps the decoded GT in one ``.npz`` for repeated evaluations against the
+same GT (``docs/evaluation.md``).
 
 Only the torch-free core (:mod:`projects.HSDF_Lane.hsdf_lane_core`) is imported: no torch,
 mmengine or mmdet3d, so the CLI and its workers start in a fraction of a second.
@@ -28,19 +28,17 @@ REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if REPO_ROOT not in sys.path:  # `python tools/x.py` puts tools/, not the root, on sys.path
     sys.path.insert(0, REPO_ROOT)
 
-# One BLAS thread and glibc heap settings, before NumPy is imported (see the function).
-from projects.HSDF_Lane.hsdf_lane_core.cli_process import (  # noqa: E402
-    configure_evaluation_process)
-
-configure_evaluation_process()
+# One BLAS thread per process (set before NumPy is imported): the evaluation's matrices are
+# small and every worker is a process of its own.
+for _variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_variable, '1')
 
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.cli_output import (  # noqa: E402
     format_table, write_metrics_json)
-from projects.HSDF_Lane.hsdf_lane_core.evaluation.fast_path import format_counts  # noqa: E402
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_dir_eval import (  # noqa: E402
     evaluate_openlane_dirs)
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import (  # noqa: E402
-    EVAL_MODES, OFFICIAL_MODE, OpenLaneInputError)
+    EVAL_MODES, OFFICIAL_MODE, LaneInputError)
 
 RATE_KEYS = ('F1', 'recall', 'precision', 'category_accuracy')
 METRE_KEYS = ('x_error_close', 'x_error_far', 'z_error_close', 'z_error_far')
@@ -101,7 +99,7 @@ def main(argv=None) -> int:
                                                progress=not args.no_progress,
                                                on_frame=write_frame if per_frame else None,
                                                gt_cache=args.gt_cache)
-    except (OpenLaneInputError, ValueError) as err:
+    except (LaneInputError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
     finally:
@@ -115,17 +113,11 @@ def main(argv=None) -> int:
     if plan.gt_cache is not None:
         reason = f' ({plan.gt_cache.reason})' if plan.gt_cache.reason else ''
         print(f'GT cache {args.gt_cache}: {plan.gt_cache.action}{reason}', file=sys.stderr)
-    metrics = dict(metrics, mode=args.mode, fallbacks=plan.fallbacks, branches=plan.paths)
+    metrics = dict(metrics, mode=args.mode)
     print(format_table(metrics, RATE_KEYS, METRE_KEYS, COUNT_KEYS))
-    print(format_counts(plan.fallbacks, plan.paths))
     write_metrics_json(metrics, args.out)
     return 0
 
 
 if __name__ == '__main__':
-    exit_code = main()
-    # Everything is written and closed: skip the interpreter's teardown of NumPy, OR-Tools
-    # and co. (~25 ms, a tenth of a 200-frame run).
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(exit_code)
+    sys.exit(main())

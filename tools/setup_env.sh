@@ -132,9 +132,7 @@ step "test tools"
 step "the HSDF-Lane plugin (editable)"
 # compat mode: a plain path entry in a .pth file. The default (strict finder) mode installs an
 # import hook that loads pathlib, urllib and re at *every* interpreter start (9 ms in
-# python -X importtime here, paid by every tool, tools/eval_openlane.py included). This also
-# builds the evaluation's C number decoder in place (setup.py; optional: skipped with a warning
-# where no C compiler is found, and rebuilt when its source changed).
+# python -X importtime here, paid by every tool, tools/eval_openlane.py included).
 "${PIPC[@]}" --no-deps --no-build-isolation -e "${REPO_ROOT}" \
   --config-settings editable_mode=compat
 
@@ -144,10 +142,10 @@ import cv2, mmcv, mmdet, mmdet3d, mmengine, numpy, torch
 from mmcv.ops import MultiScaleDeformableAttention  # noqa: F401  (needs compiled mmcv._ext)
 import mmcv._ext  # noqa: F401
 import projects.HSDF_Lane.hsdf_lane  # noqa: F401
-from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_gt_numbers import decoder_name
+import projects.HSDF_Lane.hsdf_lane_core.evaluation  # noqa: F401  (numpy, simdjson, msgspec)
 print(f'torch {torch.__version__}, mmcv {mmcv.__version__} (ops ok), mmengine {mmengine.__version__}, '
       f'mmdet {mmdet.__version__}, mmdet3d {mmdet3d.__version__}, numpy {numpy.__version__}, '
-      f'cv2 {cv2.__version__}, evaluation number decoder: {decoder_name()}')
+      f'cv2 {cv2.__version__}')
 PYEOF
 trap - ERR
 echo "==> setup finished in $(( SECONDS - START_TIME ))s; interpreter: ${PY}"

@@ -19,7 +19,7 @@ from projects.HSDF_Lane.hsdf_lane.datasets.lane_parsing import (LaneDataError, l
                                                                 unpack_lanes)
 from projects.HSDF_Lane.hsdf_lane_core.apollo_jsonl import ApolloGTLine, read_apollo_jsonl
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_io import read_gt_groups
-from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import OpenLaneInputError
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import LaneInputError
 
 CORPUS = Path(__file__).resolve().parents[1] / 'data' / 'bad_inputs' / 'annotations'
 FRAME = 'validation/segment-1_with_camera_labels/1000.jpg'
@@ -77,7 +77,7 @@ def _messages(path: str):
     """(dataset message, evaluation message) for one file."""
     with pytest.raises(LaneDataError) as dataset_error:
         load_openlane_json(path)
-    with pytest.raises(OpenLaneInputError) as eval_error:
+    with pytest.raises(LaneInputError) as eval_error:
         read_gt_groups(path)
     assert isinstance(eval_error.value, LaneDataError)  # the datasets' class, as a subclass
     return str(dataset_error.value), str(eval_error.value)

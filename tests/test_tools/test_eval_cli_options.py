@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
-from projects.HSDF_Lane.hsdf_lane_core.evaluation import (OpenLaneInputError,
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (LaneInputError,
                                                           evaluate_openlane_dirs,
                                                           list_json_files, load_gt_frame,
                                                           write_pred_frame)
@@ -71,7 +71,7 @@ def test_hint_without_a_split_list_shows_the_list_format(synthetic_set, tmp_path
     bare_gt = tmp_path / 'gt'  # both splits, but no test/<split>.txt
     for split in ('training', 'validation'):
         shutil.copytree(osp.join(gt_dir, split), bare_gt / split)
-    with pytest.raises(OpenLaneInputError, match=r'--test-list LIST \(one validation/<segment>/'):
+    with pytest.raises(LaneInputError, match=r'--test-list LIST \(one validation/<segment>/'):
         evaluate_openlane_dirs(str(bare_gt), pred_dir, progress=False)
 
 

@@ -1,7 +1,7 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """HSDF-Lane's torch-free core: camera frames, OpenLane / Apollo-Sim file formats, evaluation.
 
-Everything here needs only NumPy, msgspec and orjson (OR-Tools is imported on first use by
+Everything here needs only NumPy, simdjson and msgspec (OR-Tools is imported on first use by
 the lane assignment), so the evaluation CLIs and their worker processes start in a fraction
 of a second. The mmdet3d plugin :mod:`projects.HSDF_Lane.hsdf_lane` builds on this package;
 importing *it* registers the models and pulls in torch, mmengine and mmdet3d, while

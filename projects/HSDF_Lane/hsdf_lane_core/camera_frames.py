@@ -43,7 +43,7 @@ def rigid_problem(rows: Sequence[Sequence[float]], name: str) -> Optional[str]:
     """Why the rows of a finite 4 x 4 matrix are not a homogeneous rigid transform (None if
     they are): the last row must be 0 0 0 1 and the rotation block invertible.
 
-    Cheap enough to run on every evaluated frame (~1 us on Python floats): the last row is
+    Cheap enough to run on every evaluated frame (on Python floats): the last row is
     compared exactly before the tolerant test, the determinant is written out.
     """
     (a, b, c, _), (d, e, f, _), (g, h, i, _), last_row = rows

@@ -3,9 +3,9 @@
 
 Both readers of OpenLane annotations use them: the datasets and info converters
 (``hsdf_lane.datasets.lane_parsing``, which also needs every point of every lane) and the
-evaluation's GT reader (:mod:`.evaluation.openlane_gt_reader`, which decodes only what the
-evaluation reads with its own fast decoder and, whenever that decoder finds anything odd,
-asks :func:`validate_openlane_annotation` for the verdict and the message). So a file is
+evaluation's reader (:mod:`.evaluation.openlane_reader`, which reads with ``simdjson`` what
+the evaluation needs, checks it against these rules and, whenever it finds anything odd, asks
+:func:`validate_openlane_annotation` for the verdict and the message). So a file is
 accepted or rejected with the same :class:`~.input_errors.LaneDataError` message by both,
 ``<file>: field "<field>" ...`` or ``<file>: missing field "<field>"``.
 
@@ -110,7 +110,7 @@ def numeric_array(value: Any, source: str, field: str) -> np.ndarray:
 
 def intrinsic_problem(rows: Sequence[Sequence[float]]) -> Optional[str]:
     """Why the rows of a finite 3 x 3 K break the rules (None if they do not): fx, fy > 0,
-    invertible, last row 0 0 1. On Python floats, ~1 us (run on every evaluated frame)."""
+    invertible, last row 0 0 1. On Python floats (run on every evaluated frame)."""
     (a, b, c), (d, e, f), last_row = rows
     g, h, i = last_row
     determinant = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from projects.HSDF_Lane.hsdf_lane_core.evaluation import (
-    OpenLaneAccumulator, OpenLaneInputError, apollo_average_precision, evaluate_apollo_frame,
+    LaneMetricAccumulator, LaneInputError, apollo_average_precision, evaluate_apollo_frame,
     evaluate_apollo_frame_thresholds, evaluate_frame, summarize_apollo)
 
 
@@ -35,7 +35,7 @@ def test_gt_window_is_three_times_wider_and_predictions_are_not_pruned():
     assert (result.gt_count, result.pred_count, result.match_count) == (1, 1, 0)
     official = evaluate_frame(gt, [np.ones(len(gt[0]))], [1], pred, [1])
     assert (official.gt_count, official.pred_count) == (0, 0)
-    with pytest.raises(OpenLaneInputError, match='predicted lane 0'):
+    with pytest.raises(LaneInputError, match='predicted lane 0'):
         apollo(gt, [lane(1.0)[:1]])
 
 
@@ -53,7 +53,7 @@ def test_average_precision_by_hand():
 
 
 def test_summary_reports_the_best_f_threshold():
-    good, bad = OpenLaneAccumulator(), OpenLaneAccumulator()
+    good, bad = LaneMetricAccumulator(), LaneMetricAccumulator()
     good.add(apollo([lane(1.0)], [lane(1.0)]))
     bad.add(apollo([lane(1.0)], [lane(1.0), lane(-4.0)]))
     metrics = summarize_apollo([bad, good], thresholds=[0.1, 0.6])

@@ -14,7 +14,7 @@ import pytest
 
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.apollo_files import (
     ApolloGTLine, evaluate_apollo_files, read_apollo_jsonl)
-from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import OpenLaneInputError
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import LaneInputError
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 FIXTURE_DIR = REPO_ROOT / 'tests' / 'data' / 'apollo_eval'
@@ -45,7 +45,6 @@ def test_reproduces_the_official_evaluator(official, workers):
                                     str(FIXTURE_DIR / 'pred.json'),
                                     workers=workers)
     assert_matches_official(metrics, official)
-    assert metrics['fallbacks'] == {}
     # The fixture's edge cases make the AP differ from the F1 at the best threshold.
     assert 0.5 < metrics['F1'] < metrics['AP'] < 1.0
 
@@ -120,7 +119,7 @@ def test_bad_input_names_file_line_and_field(tmp_path, which, edit, message):
     files[which] = edit(files[which])
     for name, lines in files.items():
         _write_lines(tmp_path / f'{name}.json', lines)
-    with pytest.raises(OpenLaneInputError, match=message):
+    with pytest.raises(LaneInputError, match=message):
         evaluate_apollo_files(str(tmp_path / 'gt.json'), str(tmp_path / 'pred.json'))
 
 
@@ -136,5 +135,5 @@ def test_missing_predictions_can_be_allowed_and_cli_reports_errors(tmp_path):
     done = subprocess.run(command, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and 'error: ' in done.stderr and 'b.jpg' in done.stderr
     assert not (tmp_path / 'out.json').exists()
-    with pytest.raises(OpenLaneInputError, match='nope.json does not exist'):
+    with pytest.raises(LaneInputError, match='nope.json does not exist'):
         read_apollo_jsonl(str(tmp_path / 'nope.json'), ApolloGTLine)

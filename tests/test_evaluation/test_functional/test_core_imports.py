@@ -41,7 +41,7 @@ def test_the_evaluation_clis_import_only_the_core():
                 f'    runpy.run_path("tools/{tool}.py", run_name="__main__")\n'
                 'except SystemExit:\n    pass')
         loaded = _loaded_after(code)
-        assert 'projects.HSDF_Lane.hsdf_lane_core.evaluation.fast_path' in loaded, tool
+        assert 'projects.HSDF_Lane.hsdf_lane_core.evaluation.cli_output' in loaded, tool
         assert [name for name in loaded if name.split('.')[0] in HEAVY] == [], tool
         assert 'projects.HSDF_Lane.hsdf_lane' not in loaded, tool
 

@@ -7,8 +7,8 @@ is visible at the 98 samples y = 3..100 (samples 101 and 102 lie beyond its last
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane_core.evaluation import (LaneGroups, OpenLaneAccumulator,
-                                                                OpenLaneInputError, evaluate_frame,
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (LaneGroups, LaneMetricAccumulator,
+                                                                LaneInputError, evaluate_frame,
                                                                 evaluate_frame_batch,
                                                                 min_cost_lane_assignment)
 
@@ -90,7 +90,7 @@ def test_two_point_gt_counts_when_it_covers_two_samples():
 def test_empty_gt_and_empty_predictions():
     assert counts(score([lane(1.0, 3, 100)], gt_lanes=[])) == (0, 0, 0, 0, 1, 0)
     assert counts(score([])) == (0, 0, 0, 1, 0, 0)
-    accumulator = OpenLaneAccumulator()
+    accumulator = LaneMetricAccumulator()
     accumulator.add(score([], gt_lanes=[]))
     summary = accumulator.summary()
     assert summary['F1'] == 0.0 and summary['recall'] == 0.0
@@ -163,14 +163,14 @@ def test_bevlanedet_mode_smooths_predicted_z_with_zero_padding():
     (np.array([[1.0, 50.0, 0.0], [1.0, 60.0, 0.0], [1.0, 60.0, 0.0]]), 'same y'),
 ])
 def test_bad_predictions_raise_naming_the_lane(pred, message):
-    with pytest.raises(OpenLaneInputError, match=message):
+    with pytest.raises(LaneInputError, match=message):
         score([pred], frame_name='frame_a')
 
 
 def test_bad_gt_and_mode_raise():
-    with pytest.raises(OpenLaneInputError, match='visibility of shape'):
+    with pytest.raises(LaneInputError, match='visibility of shape'):
         score([], gt_vis=[np.ones(3)])
-    with pytest.raises(OpenLaneInputError, match='categories'):
+    with pytest.raises(LaneInputError, match='categories'):
         evaluate_frame([GT], [np.ones(len(GT))], [1, 2], [], [])
     with pytest.raises(ValueError, match='mode'):
         score([], mode='kit')
@@ -211,7 +211,7 @@ def test_a_batch_names_its_first_bad_frame():
     frames = [(groups([GT], [1]), groups([lane(1.0, 3, 100)], [1])),
               (groups([GT], [1]), groups([lane(1.0, 3, 100), duplicate_end], [1, 1])),
               (groups([GT], [1]), groups([np.array([[1.0, 3.0, np.nan], [1.0, 9.0, 0.0]])], [1]))]
-    with pytest.raises(OpenLaneInputError, match=r'^b.json: a predicted lane \(number 1 after'):
+    with pytest.raises(LaneInputError, match=r'^b.json: a predicted lane \(number 1 after'):
         evaluate_frame_batch(frames, frame_names=['a.json', 'b.json', 'c.json'])
-    with pytest.raises(OpenLaneInputError, match=r'^c.json: predicted lane 0 has NaN/inf'):
+    with pytest.raises(LaneInputError, match=r'^c.json: predicted lane 0 has NaN/inf'):
         evaluate_frame_batch(frames[::2], frame_names=['a.json', 'c.json'])

@@ -21,7 +21,7 @@ from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_gt_cache import load_
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_io import (json_path,
                                                                       read_frame_list,
                                                                       read_gt_groups)
-from projects.HSDF_Lane.hsdf_lane_core.input_errors import OpenLaneInputError
+from projects.HSDF_Lane.hsdf_lane_core.input_errors import LaneInputError
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 FIXTURE_DIR = REPO_ROOT / 'tests' / 'data' / 'openlane_eval'
@@ -97,7 +97,7 @@ def test_a_bad_gt_file_is_still_an_error_and_writes_no_cache(root, tmp_path):
     bad = json_path(str(root / 'gt'), frames[40])
     with open(bad, 'w') as handle:
         handle.write('{"file_path": ')
-    with pytest.raises(OpenLaneInputError, match=frames[40].rsplit('.', 1)[0]):
+    with pytest.raises(LaneInputError, match=frames[40].rsplit('.', 1)[0]):
         evaluate(root, cache)
     assert not cache.exists()
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane_core.evaluation import (OpenLaneInputError,
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (LaneInputError,
                                                                 evaluate_openlane_dirs, frame_key,
                                                                 load_gt_frame, load_pred_frame,
                                                                 parse_pred_frame, plan_dir_eval,
@@ -91,18 +91,18 @@ def test_directory_evaluation_by_hand(dataset):
 def test_missing_extra_and_mismatched_predictions_are_named(dataset):
     gt_dir, pred_dir = str(dataset / 'gt'), str(dataset / 'pred')
     (dataset / 'pred' / 'validation/segment-1/200.json').unlink()
-    with pytest.raises(OpenLaneInputError, match='missing for 1 of 2 frames.*segment-1/200'):
+    with pytest.raises(LaneInputError, match='missing for 1 of 2 frames.*segment-1/200'):
         plan_dir_eval(gt_dir, pred_dir)
     write_pred_frame(pred_dir, 'validation/segment-1/200.jpg', [], [])
     write_pred_frame(pred_dir, 'validation/segment-9/300.jpg', [], [])
-    with pytest.raises(OpenLaneInputError, match='1 prediction files .* no GT.*segment-9/300'):
+    with pytest.raises(LaneInputError, match='1 prediction files .* no GT.*segment-9/300'):
         plan_dir_eval(gt_dir, pred_dir)
     assert plan_dir_eval(gt_dir, pred_dir, str(dataset / 'list.txt')).ignored_predictions == \
         ['validation/segment-9/300.json']
     write_pred_frame(pred_dir, 'validation/segment-1/999.jpg', [], [])
     (dataset / 'pred' / 'validation/segment-1/999.json').replace(dataset / 'pred' /
                                                                  'validation/segment-1/200.json')
-    with pytest.raises(OpenLaneInputError, match='does not match the GT file_path'):
+    with pytest.raises(LaneInputError, match='does not match the GT file_path'):
         evaluate_openlane_dirs(gt_dir, pred_dir, str(dataset / 'list.txt'), progress=False)
 
 
@@ -111,7 +111,7 @@ def test_errors_name_the_first_bad_frame_of_a_chunk(dataset, workers):
     duplicate_end = np.array([[1.0, 50.0, -2.0], [1.0, 60.0, -2.0], [1.0, 60.0, -2.0]])
     write_pred_frame(str(dataset / 'pred'), FRAMES[0], [duplicate_end], [1])
     (dataset / 'pred' / 'validation/segment-1/200.json').write_text('{"lane_lines": [')
-    with pytest.raises(OpenLaneInputError, match=r'segment-1/100.json: a predicted lane'):
+    with pytest.raises(LaneInputError, match=r'segment-1/100.json: a predicted lane'):
         evaluate_openlane_dirs(str(dataset / 'gt'),
                                str(dataset / 'pred'),
                                workers=workers,
@@ -124,17 +124,17 @@ def test_list_files_are_validated(tmp_path):
     listed.write_text('validation/s/1.jpg\n\nvalidation/s/2.jpg\n')
     assert read_frame_list(str(listed)) == ['validation/s/1.jpg', 'validation/s/2.jpg']
     listed.write_text('validation/s/1.jpg\n./validation/s/1.jpg\n')
-    with pytest.raises(OpenLaneInputError, match='a.txt:2: .* already listed on line 1'):
+    with pytest.raises(LaneInputError, match='a.txt:2: .* already listed on line 1'):
         read_frame_list(str(listed))
     for line in ('validation/s/1.json', 'segment/1.jpg'):
         listed.write_text(f'validation/s/0.jpg\n{line}\n')
-        with pytest.raises(OpenLaneInputError,
+        with pytest.raises(LaneInputError,
                            match=r'a.txt:2: expected "<split>/<segment>/<ts>.jpg"'):
             read_frame_list(str(listed))
     listed.write_text('/abs/validation/s/1.jpg\n')
-    with pytest.raises(OpenLaneInputError, match='relative'):
+    with pytest.raises(LaneInputError, match='relative'):
         read_frame_list(str(listed))
-    with pytest.raises(OpenLaneInputError, match='does not exist'):
+    with pytest.raises(LaneInputError, match='does not exist'):
         read_frame_list(str(tmp_path / 'none.txt'))
 
 
@@ -148,11 +148,11 @@ def test_list_files_are_validated(tmp_path):
     (dict(lane_lines=[dict(xyz=[['a', 2, 3]], category=1)]), 'not a number array'),
 ])
 def test_bad_predictions_are_rejected(content, message, tmp_path):
-    with pytest.raises(OpenLaneInputError, match=message):
+    with pytest.raises(LaneInputError, match=message):
         parse_pred_frame(content, 'p.json')
     path = tmp_path / 'p.json'
     path.write_text(json.dumps(content))  # the msgspec reader falls back to the same checks
-    with pytest.raises(OpenLaneInputError, match=message):
+    with pytest.raises(LaneInputError, match=message):
         load_pred_frame(str(path))
 
 
@@ -166,7 +166,7 @@ def test_written_predictions_are_sorted_and_read_back(tmp_path):
     for ours, theirs in zip(frame.lanes, reference.lanes):
         assert ours.flags.writeable and np.array_equal(ours.view(np.uint64), theirs.view(np.uint64))
     (tmp_path / 'bad.json').write_text('{"lane_lines": [')
-    with pytest.raises(OpenLaneInputError, match='bad.json: malformed JSON'):
+    with pytest.raises(LaneInputError, match='bad.json: malformed JSON'):
         load_pred_frame(str(tmp_path / 'bad.json'))
 
 

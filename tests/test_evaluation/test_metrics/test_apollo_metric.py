@@ -1,10 +1,7 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""ApolloLaneMetric end to end on two hand-made frames, and its fast-path report."""
-import logging
-
+"""ApolloLaneMetric end to end on two hand-made frames."""
 import numpy as np
 import pytest
-from mmengine.logging import MMLogger
 
 from projects.HSDF_Lane.hsdf_lane.evaluation import ApolloLaneMetric
 from projects.HSDF_Lane.hsdf_lane.registry import METRICS
@@ -40,23 +37,11 @@ def test_ap_and_best_threshold():
     assert metrics['apollo/AP'] == pytest.approx(17.5 / 19, abs=1e-5)
 
 
-def test_fast_path_counts_are_logged_once_per_evaluation():
-    logger = MMLogger.get_current_instance()
-    logged = []
-    handler = logging.Handler()
-    handler.emit = logged.append
-    logger.addHandler(handler)
-    try:
-        metric = ApolloLaneMetric(thresholds=[0.5])
-        frames = [sample('00/1.jpg', [lane(1.0)], [lane(1.0), lane(-5.0)], [0.9, 0.7]),
-                  sample('00/2.jpg', [lane(2.0)], [lane(2.1)], [0.8])]
-        metric.process({}, frames)
-        metric.process({}, frames[1:])  # a padded duplicate
-        metric.evaluate(3)
-    finally:
-        logger.removeHandler(handler)
-    lines = [record.getMessage() for record in logged
-             if record.getMessage().startswith('ApolloLaneMetric: fast-path')]
-    assert lines == ['ApolloLaneMetric: fast-path fallbacks: none; evaluation branches: '
-                     'assignment_unique 2']
-    assert not any(record.levelno >= logging.WARNING for record in logged)
+def test_a_padded_duplicate_is_counted_once():
+    metric = ApolloLaneMetric(thresholds=[0.5])
+    frames = [sample('00/1.jpg', [lane(1.0)], [lane(1.0), lane(-5.0)], [0.9, 0.7]),
+              sample('00/2.jpg', [lane(2.0)], [lane(2.1)], [0.8])]
+    metric.process({}, frames)
+    metric.process({}, frames[1:])  # a padded duplicate
+    metrics = metric.evaluate(3)
+    assert (metrics['apollo/gt_count'], metrics['apollo/pred_count']) == (2, 3)

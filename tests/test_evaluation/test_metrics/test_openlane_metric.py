@@ -2,7 +2,6 @@
 """OpenLaneMetric: prefixes, scenario lists, dedupe, score threshold, format_only, the
 fast-path report."""
 import json
-import logging
 
 import numpy as np
 import pytest
@@ -14,8 +13,6 @@ from projects.HSDF_Lane.hsdf_lane.evaluation.functional import load_pred_frame
 from projects.HSDF_Lane.hsdf_lane.registry import METRICS
 from projects.HSDF_Lane.hsdf_lane.structures import LaneDataSample
 from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import ground_to_openlane_lane
-from projects.HSDF_Lane.hsdf_lane_core.evaluation import fast_path
-from mmengine.logging import MMLogger
 from mmengine.structures import InstanceData
 
 
@@ -127,59 +124,16 @@ def test_unevaluated_scenario_frames_warn_once_and_empty_scenarios_are_left_out(
     assert len(warnings) == 1 and 'up_down 1/2, night 1/1' in warnings[0]
 
 
-class _Records(logging.Handler):
-    def __init__(self):
-        super().__init__()
-        self.records = []
-
-    def emit(self, record):
-        self.records.append(record)
-
-
-@pytest.fixture()
-def mm_records():
-    """The records the current MMLogger instance gets while the test runs."""
-    logger = MMLogger.get_current_instance()
-    handler = _Records()
-    logger.addHandler(handler)
-    yield handler.records
-    logger.removeHandler(handler)
-
-
-def _fast_path_lines(records):
-    return [(record.levelno, record.getMessage()) for record in records
-            if record.getMessage().startswith('OpenLaneMetric: ')
-            and ('fast-path' in record.getMessage() or 'fast paths' in record.getMessage())]
-
-
-def test_fast_path_counts_are_logged_once_per_evaluation(samples, mm_records):
-    metric = OpenLaneMetric()
-    metric.process({}, samples)
-    metric.process({}, samples[1:])  # a padded duplicate: its counts are not added again
-    metric.evaluate(3)
-    lines = _fast_path_lines(mm_records)
-    # Frame a: 1 x 1 lanes, frame b: 2 x 2, both with a unique optimum.
-    assert lines == [(logging.INFO, 'OpenLaneMetric: fast-path fallbacks: none; evaluation '
-                      'branches: assignment_unique 2')]
-
-
-def test_a_fast_path_fallback_is_logged_as_a_warning(samples, tmp_path, monkeypatch,
-                                                     mm_records):
-    monkeypatch.delenv(fast_path.STRICT_ENV, raising=False)  # count instead of raising
+def test_gt_dir_frames_keep_fractional_visibility(samples, tmp_path):
     extrinsic = np.eye(4)
     extrinsic[2, 3] = 1.5
     gt_lane = ground_to_openlane_lane(lane(1.0), extrinsic)
     gt = dict(file_path='validation/s/a.jpg', intrinsic=np.eye(3).tolist(),
               extrinsic=extrinsic.tolist(),
               lane_lines=[dict(xyz=gt_lane.tolist(), category=21,
-                               visibility=[0.5] * gt_lane.shape[1])])  # not 0.0 / 1.0
+                               visibility=[0.5] * gt_lane.shape[1])])  # > 0: kept
     (tmp_path / 'validation' / 's').mkdir(parents=True)
     (tmp_path / 'validation' / 's' / 'a.json').write_text(json.dumps(gt))
     metric = OpenLaneMetric(gt_dir=str(tmp_path))
     metric.process({}, samples[:1])
     assert metric.evaluate(1)['openlane/recall'] == 1.0
-    lines = _fast_path_lines(mm_records)
-    assert lines[0] == (logging.INFO, 'OpenLaneMetric: fast-path fallbacks: '
-                        'gt_visibility_not_binary 1; evaluation branches: assignment_unique 1')
-    assert len(lines) == 2 and lines[1][0] == logging.WARNING
-    assert 'declined 1 input(s) (gt_visibility_not_binary)' in lines[1][1]

@@ -23,9 +23,9 @@ import numpy as np
 
 from .lane_matching import min_cost_lane_assignment
 from .lane_resampling import resample_lanes_in_y
-from .openlane_protocol import (OPENLANE_PROTOCOL, OpenLaneFrameResult, OpenLaneInputError,
+from .openlane_protocol import (OPENLANE_PROTOCOL, OpenLaneFrameResult, LaneInputError,
                                 OpenLaneProtocol)
-from .openlane_summary import ERROR_KEYS, OpenLaneAccumulator
+from .lane_summary import ERROR_KEYS, LaneMetricAccumulator
 
 APOLLO_PROB_THRESHOLDS = np.linspace(0.05, 0.95, 19)
 APOLLO_RECALL_SAMPLES = np.linspace(0.05, 0.95, 19)
@@ -78,20 +78,20 @@ def evaluate_apollo_frame(gt_lanes: Sequence[np.ndarray],
         ApolloFrameResult: counts and per-match errors (``category_hits`` is 0).
     """
     if len(gt_lanes) != len(gt_visibility):
-        raise OpenLaneInputError(f'{frame_name}: {len(gt_lanes)} GT lanes but '
+        raise LaneInputError(f'{frame_name}: {len(gt_lanes)} GT lanes but '
                                  f'{len(gt_visibility)} visibility arrays')
     for what, lanes in (('GT', gt_lanes), ('predicted', pred_lanes)):
         for idx, lane in enumerate(lanes):
             minimum = 1 if what == 'GT' else 2
             if lane.ndim != 2 or lane.shape[1] != 3 or lane.shape[0] < minimum or \
                     not np.isfinite(lane).all():
-                raise OpenLaneInputError(f'{frame_name}: {what} lane {idx} must be a finite '
+                raise LaneInputError(f'{frame_name}: {what} lane {idx} must be a finite '
                                          f'({minimum}+, 3) array, got shape {lane.shape}')
     gt_kept = []
     for lane, visibility in zip(gt_lanes, gt_visibility):
         visibility = np.asarray(visibility)
         if visibility.shape != (lane.shape[0], ):
-            raise OpenLaneInputError(f'{frame_name}: GT lane with {lane.shape[0]} points has '
+            raise LaneInputError(f'{frame_name}: GT lane with {lane.shape[0]} points has '
                                      f'visibility of shape {visibility.shape}')
         lane = _prune_gt(lane, visibility, protocol)
         if lane is not None:
@@ -104,7 +104,7 @@ def evaluate_apollo_frame(gt_lanes: Sequence[np.ndarray],
         pred_x, pred_z, pred_vis = _resample(list(pred_lanes), protocol)
         if not (np.isfinite(pred_x).all() and np.isfinite(pred_z).all() and np.isfinite(gt_x).all()
                 and np.isfinite(gt_z).all()):
-            raise OpenLaneInputError(f'{frame_name}: a lane has two points with the same y at '
+            raise LaneInputError(f'{frame_name}: a lane has two points with the same y at '
                                      'an end of its sampled range; remove the duplicate')
         dx = np.abs(gt_x[:, None, :] - pred_x[None, :, :])
         dz = np.abs(gt_z[:, None, :] - pred_z[None, :, :])
@@ -140,7 +140,7 @@ def evaluate_apollo_frame_thresholds(gt_lanes: Sequence[np.ndarray],
     """:func:`evaluate_apollo_frame` once per probability threshold (lanes with prob > t)."""
     probs = np.asarray(pred_probs, dtype=np.float64).reshape(-1)
     if probs.shape[0] != len(pred_lanes):
-        raise OpenLaneInputError(f'{frame_name}: {len(pred_lanes)} predicted lanes but '
+        raise LaneInputError(f'{frame_name}: {len(pred_lanes)} predicted lanes but '
                                  f'{probs.shape[0]} probabilities')
     return [
         evaluate_apollo_frame(gt_lanes,
@@ -167,13 +167,13 @@ def apollo_average_precision(recalls: Sequence[float], precisions: Sequence[floa
     return float(np.mean(interpolated[0]))
 
 
-def apollo_threshold_curve(accumulators: Sequence[OpenLaneAccumulator],
+def apollo_threshold_curve(accumulators: Sequence[LaneMetricAccumulator],
                            thresholds: Sequence[float] = APOLLO_PROB_THRESHOLDS
                            ) -> Dict[str, List[float]]:
     """Recall, precision and F per probability threshold (Gen-LaneNet's arithmetic).
 
     Args:
-        accumulators (Sequence[OpenLaneAccumulator]): one per threshold, fed with
+        accumulators (Sequence[LaneMetricAccumulator]): one per threshold, fed with
             :func:`evaluate_apollo_frame_thresholds` results.
         thresholds (Sequence[float]): the thresholds, same order.
 
@@ -191,12 +191,12 @@ def apollo_threshold_curve(accumulators: Sequence[OpenLaneAccumulator],
     return curve
 
 
-def summarize_apollo(accumulators: Sequence[OpenLaneAccumulator],
+def summarize_apollo(accumulators: Sequence[LaneMetricAccumulator],
                      thresholds: Sequence[float] = APOLLO_PROB_THRESHOLDS) -> Dict[str, float]:
     """AP, and F1 / recall / precision / errors at the best-F threshold.
 
     Args:
-        accumulators (Sequence[OpenLaneAccumulator]): one per threshold, fed with
+        accumulators (Sequence[LaneMetricAccumulator]): one per threshold, fed with
             :func:`evaluate_apollo_frame_thresholds` results.
         thresholds (Sequence[float]): the thresholds, same order.
 

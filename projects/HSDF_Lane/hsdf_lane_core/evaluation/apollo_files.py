@@ -12,7 +12,7 @@ Centre lines are ignored (the model predicts lane lines only). Both files are re
 a GT line is rejected with the message the datasets give. As the official evaluator, the
 predicted frames are scored (every one must have a GT line); a GT frame without a prediction
 is an error too, unless ``allow_missing`` is set. Every problem raises
-:class:`OpenLaneInputError` (a :class:`~..input_errors.LaneDataError` for a line) naming the
+:class:`LaneInputError` (a :class:`~..input_errors.LaneDataError` for a line) naming the
 file, line and field. See ``docs/evaluation.md``.
 """
 from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
@@ -22,10 +22,8 @@ import numpy as np
 from ..apollo_jsonl import ApolloGTLine, ApolloPredLine, read_apollo_jsonl
 from .apollo_eval import (APOLLO_PROB_THRESHOLDS, apollo_threshold_curve,
                           evaluate_apollo_frame_thresholds, summarize_apollo)
-from .fast_path import merge_counts, take_counts
-from .openlane_io import iter_chunks
-from .openlane_protocol import OpenLaneFrameResult, OpenLaneInputError
-from .openlane_summary import OpenLaneAccumulator
+from .lane_summary import LaneMetricAccumulator, iter_chunks
+from .openlane_protocol import LaneInputError, OpenLaneFrameResult
 
 __all__ = [
     'ApolloFrame', 'ApolloGTLine', 'ApolloPredLine', 'evaluate_apollo_files',
@@ -66,11 +64,11 @@ def pair_apollo_frames(gt_file: str,
     preds = read_apollo_jsonl(pred_file, ApolloPredLine)
     extra = [name for name in preds if name not in gts]
     if extra:
-        raise OpenLaneInputError(f'{pred_file}: {len(extra)} raw_file values have no GT line in '
+        raise LaneInputError(f'{pred_file}: {len(extra)} raw_file values have no GT line in '
                                  f'{gt_file}, e.g. {extra[0]!r}')
     missing = [name for name in gts if name not in preds]
     if missing and not allow_missing:
-        raise OpenLaneInputError(f'{pred_file}: predictions are missing for {len(missing)} of '
+        raise LaneInputError(f'{pred_file}: predictions are missing for {len(missing)} of '
                                  f'{len(gts)} GT frames of {gt_file}, e.g. {missing[0]!r}')
     frames = []
     for name, pred in preds.items():
@@ -87,13 +85,12 @@ class _ApolloChunk(NamedTuple):
     thresholds: Sequence[float]
 
 
-def _score_chunk(job: _ApolloChunk) -> Tuple[List[List[OpenLaneFrameResult]], Tuple[Dict, Dict]]:
-    results = [
+def _score_chunk(job: _ApolloChunk) -> List[List[OpenLaneFrameResult]]:
+    return [
         evaluate_apollo_frame_thresholds(frame.gt_lanes, frame.gt_visibility, frame.pred_lanes,
                                          frame.pred_probs, job.thresholds, frame_name=frame.name)
         for frame in job.frames
     ]
-    return results, take_counts()
 
 
 def evaluate_apollo_files(gt_file: str,
@@ -117,8 +114,7 @@ def evaluate_apollo_files(gt_file: str,
     Returns:
         dict: :func:`summarize_apollo` (``AP``, ``F1``, ``recall``, ``precision``,
         ``prob_threshold``, the x/z errors close/far and counts at the best threshold), plus
-        ``frames``, ``curve`` (:func:`apollo_threshold_curve`), ``missing_predictions`` and
-        the fast-path report (``fallbacks``, ``branches``).
+        ``frames``, ``curve`` (:func:`apollo_threshold_curve`) and ``missing_predictions``.
     """
     if workers < 0 or chunk_size < 1:
         raise ValueError(f'workers must be >= 0 (0: in this process) and chunk_size >= 1, got '
@@ -126,19 +122,15 @@ def evaluate_apollo_files(gt_file: str,
     thresholds = list(APOLLO_PROB_THRESHOLDS if thresholds is None else thresholds)
     frames, missing = pair_apollo_frames(gt_file, pred_file, allow_missing)
     jobs = [_ApolloChunk(chunk, thresholds) for chunk in iter_chunks(frames, chunk_size)]
-    take_counts()
-    counts: Tuple[Dict[str, int], Dict[str, int]] = ({}, {})
-    accumulators = [OpenLaneAccumulator() for _ in thresholds]
+    accumulators = [LaneMetricAccumulator() for _ in thresholds]
     pool = None
     if workers > 0:
-        import multiprocessing  # only here (~5 ms)
+        import multiprocessing  # only here
 
         method = 'fork' if 'fork' in multiprocessing.get_all_start_methods() else 'spawn'
         pool = multiprocessing.get_context(method).Pool(workers)
     try:
-        for results, chunk_counts in (pool.imap(_score_chunk, jobs) if pool else map(
-                _score_chunk, jobs)):
-            merge_counts(counts, chunk_counts)
+        for results in (pool.imap(_score_chunk, jobs) if pool else map(_score_chunk, jobs)):
             for per_threshold in results:
                 for accumulator, result in zip(accumulators, per_threshold):
                     accumulator.add(result)
@@ -150,6 +142,4 @@ def evaluate_apollo_files(gt_file: str,
     return dict(metrics,
                 frames=len(frames),
                 curve=apollo_threshold_curve(accumulators, thresholds),
-                missing_predictions=len(missing),
-                fallbacks=counts[0],
-                branches=counts[1])
+                missing_predictions=len(missing))

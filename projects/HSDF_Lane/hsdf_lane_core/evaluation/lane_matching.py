@@ -14,48 +14,24 @@ in pairwise different columns, the flow must send one unit through every GT row 
 other assignment costs strictly more, so that assignment is the only optimum and every exact
 solver returns it (likewise per prediction column when ``G > P``). This test runs for all
 frames of a batch at once (:func:`assign_lanes_in_frames`); every other frame goes to
-OR-Tools, which is imported on first use (30-50 ms, see :func:`_min_cost_flow_class`).
-Enumerating the assignments of small tied frames to skip the solver was measured and
-removed: on 1000 frames it made the scoring slower (0.82 s instead of 0.62 s once OR-Tools is
-loaded, ``docs/evaluation.md``, "Speed"), and sets that large hold frames with several
-optima, which need OR-Tools anyway.
+OR-Tools, which is imported on first use. Whether the test is worth its code is measured in
+``docs/evaluation.md``, "Speed".
 """
-import os
-import sys
 from typing import Optional, Tuple
 
 import numpy as np
 
-from .fast_path import record_path
-
 #: The shortcut is only taken for costs in [0, 2**31): far below the range where OR-Tools
-#: answers BAD_COST_RANGE (measured: 2**55 is solved, 2**62 is not), so for those the solver
-#: would report OPTIMAL. Other costs go to the solver, whose status the kits act upon.
+#: answers BAD_COST_RANGE (2**55 is solved, 2**62 is not), so for those the solver would
+#: report OPTIMAL. Other costs go to the solver, whose status the kits act upon.
 _SAFE_COST = 2**31
 
 
-def _min_cost_flow_class():
-    """OR-Tools' ``SimpleMinCostFlow``, imported on first use with lazy symbol binding.
-
-    Python loads extension modules with ``RTLD_NOW``, which resolves every symbol of
-    OR-Tools' C++ library and its ~40 shared dependencies at import (45 ms here); with
-    ``RTLD_LAZY`` (the C default) the functions are resolved when first called, and the
-    import takes 32 ms (``docs/evaluation.md``, "Speed"). The flags are restored at once.
-    """
-    loaded = 'ortools.graph.python.min_cost_flow' in sys.modules
-    if not loaded and hasattr(sys, 'getdlopenflags'):  # Unix only; elsewhere a plain import
-        flags = sys.getdlopenflags()
-        sys.setdlopenflags((flags & ~os.RTLD_NOW) | os.RTLD_LAZY)
-        try:
-            import ortools.graph.python.min_cost_flow  # noqa: F401
-        finally:
-            sys.setdlopenflags(flags)
-    from ortools.graph.python.min_cost_flow import SimpleMinCostFlow
-    return SimpleMinCostFlow
-
-
 def _solve_min_cost_flow(cost: np.ndarray) -> Tuple[np.ndarray, np.ndarray, bool]:
-    SimpleMinCostFlow = _min_cost_flow_class()
+    """The kit's min-cost flow on one (G, P) cost matrix: the assigned GT and prediction
+    indices and whether OR-Tools reported an optimal flow."""
+    # Imported on first use: a set whose frames all have a unique optimum never loads it.
+    from ortools.graph.python.min_cost_flow import SimpleMinCostFlow
 
     num_gt, num_pred = cost.shape
     empty = np.zeros(0, dtype=np.int64)
@@ -83,7 +59,7 @@ def _solve_min_cost_flow(cost: np.ndarray) -> Tuple[np.ndarray, np.ndarray, bool
     solver.set_nodes_supplies(np.arange(sink + 1, dtype=np.int32), supplies)
     status = solver.solve()
     if status != solver.OPTIMAL:
-        import logging  # only on this path (the evaluation CLI never imports it otherwise)
+        import logging  # only on this path
 
         logging.getLogger(__name__).warning(
             'min-cost lane assignment: OR-Tools returned status %s for a %dx%d cost '
@@ -168,12 +144,10 @@ def assign_lanes_in_frames(
     if frames.shape[0] == 0:
         return np.zeros(0, dtype=np.int64), unsolved
     assigned, unique = _unique_optima(cost, num_gt, num_pred, pair_start, frames)
-    record_path('assignment_unique', int(unique.sum()))
     parts = [assigned]
     for frame in frames[~unique].tolist():
         start, columns = int(pair_start[frame]), int(num_pred[frame])
         matrix = cost[start:start + int(num_gt[frame]) * columns].reshape(-1, columns)
-        record_path('assignment_ortools')
         gt_idx, pred_idx, solved = _solve_min_cost_flow(matrix)
         parts.append(start + gt_idx * columns + pred_idx)
         unsolved[frame] = not solved

@@ -6,22 +6,18 @@ Frames are read and scored a chunk at a time (one NumPy batch, see
 chunks, and dropped, so memory stays bounded whatever the number of frames: only the global
 sums and one error value per matched pair are kept. Results are accumulated in list order,
 so any worker count and chunk size give exactly the numbers of a single frame-by-frame pass.
-The fast-path counters of :mod:`.fast_path` are collected from the workers with every chunk
-and returned with the plan.
 """
 import math
 import os.path as osp
 import sys
 from typing import TYPE_CHECKING, Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
-from .fast_path import merge_counts, take_counts
-
+from .lane_summary import LaneMetricAccumulator, iter_chunks
 from .openlane_gt_cache import GTCacheState, load_gt_cache, save_gt_cache
 from .openlane_eval import (OFFICIAL_MODE, FrameBatchResult, LaneGroups, OpenLaneFrameResult,
-                            OpenLaneInputError, check_eval_mode, evaluate_frame_batch)
-from .openlane_io import (check_frame_join, frame_key, iter_chunks, json_path, list_json_files,
+                            LaneInputError, check_eval_mode, evaluate_frame_batch)
+from .openlane_io import (check_frame_join, frame_key, json_path, list_json_files,
                           read_frame_list, read_gt_groups, read_pred_groups)
-from .openlane_summary import OpenLaneAccumulator
 
 if TYPE_CHECKING:
     from multiprocessing.pool import Pool
@@ -32,12 +28,10 @@ _CHUNKS_PER_WORKER = 4
 
 class DirEvalPlan(NamedTuple):
     """What will be evaluated: frames (root-relative) and prediction files left out; after
-    the run, the fast-path fallbacks and branch counts of all processes (:mod:`.fast_path`)."""
+    the run, what was done with the GT cache."""
 
     frames: List[str]
     ignored_predictions: List[str]
-    fallbacks: Dict[str, int] = {}
-    paths: Dict[str, int] = {}
     gt_cache: Optional[GTCacheState] = None
 
 
@@ -76,7 +70,7 @@ def plan_dir_eval(gt_dir: str, pred_dir: str, test_list: Optional[str] = None) -
         DirEvalPlan: the frames (``.json`` paths relative to the roots) and ignored files.
 
     Raises:
-        OpenLaneInputError: naming the frames whose GT or prediction is missing, or the
+        LaneInputError: naming the frames whose GT or prediction is missing, or the
             prediction files without GT.
     """
     pred_files = list_json_files(pred_dir)
@@ -84,7 +78,7 @@ def plan_dir_eval(gt_dir: str, pred_dir: str, test_list: Optional[str] = None) -
         frames = [frame_key(line) + '.json' for line in read_frame_list(test_list)]
         missing_gt = [f for f in frames if not osp.isfile(osp.join(gt_dir, f))]
         if missing_gt:
-            raise OpenLaneInputError(f'{len(missing_gt)} frames of {test_list} have no GT '
+            raise LaneInputError(f'{len(missing_gt)} frames of {test_list} have no GT '
                                      f'JSON under {gt_dir}: {_name_some(missing_gt)}')
     else:
         frames = list_json_files(gt_dir)
@@ -93,12 +87,12 @@ def plan_dir_eval(gt_dir: str, pred_dir: str, test_list: Optional[str] = None) -
     missing = [f for f in frames if f not in present]
     if missing:
         hint = '' if test_list is not None else _selection_hint(gt_dir, pred_dir, pred_files)
-        raise OpenLaneInputError(f'predictions are missing for {len(missing)} of '
+        raise LaneInputError(f'predictions are missing for {len(missing)} of '
                                  f'{len(frames)} frames under {pred_dir}{hint}: '
                                  f'{_name_some(missing)}')
     extra = [f for f in pred_files if f not in wanted]
     if extra and test_list is None:
-        raise OpenLaneInputError(f'{len(extra)} prediction files under {pred_dir} have no GT '
+        raise LaneInputError(f'{len(extra)} prediction files under {pred_dir} have no GT '
                                  f'JSON under {gt_dir}: {_name_some(extra)}')
     return DirEvalPlan(frames, extra)
 
@@ -110,7 +104,7 @@ def _read_frame(gt_path: str, pred_path: str,
     pred = read_pred_groups(pred_path)
     mismatch = check_frame_join(gt, pred, pred_path)
     if mismatch:
-        raise OpenLaneInputError(mismatch)
+        raise LaneInputError(mismatch)
     return gt, pred
 
 
@@ -142,28 +136,25 @@ class _ChunkJob(NamedTuple):
     return_gt: bool = False  # send the decoded GT back (to write the cache)
 
 
-def _evaluate_chunk(
-        job: _ChunkJob
-) -> Tuple[FrameBatchResult, Tuple[Dict, Dict], Optional[List[LaneGroups]]]:
+def _evaluate_chunk(job: _ChunkJob) -> Tuple[FrameBatchResult, Optional[List[LaneGroups]]]:
     """Read the frames of a chunk and score them as one batch (errors name the first bad
-    frame, as a frame-by-frame pass would); also return this process's fast-path counts and,
-    when asked, the decoded GT."""
+    frame, as a frame-by-frame pass would); also return the decoded GT when asked."""
     pred_paths = [json_path(job.pred_dir, frame) for frame in job.frames]
     cached = job.cached_gt if job.cached_gt is not None else [None] * len(job.frames)
     frames = []
     try:
         for frame, pred_path, gt in zip(job.frames, pred_paths, cached):
             frames.append(_read_frame(json_path(job.gt_dir, frame), pred_path, gt))
-    except OpenLaneInputError:
+    except LaneInputError:
         evaluate_frame_batch(frames, job.mode, frame_names=pred_paths)  # earlier errors first
         raise
-    return (evaluate_frame_batch(frames, job.mode, frame_names=pred_paths), take_counts(),
+    return (evaluate_frame_batch(frames, job.mode, frame_names=pred_paths),
             [gt for gt, _ in frames] if job.return_gt else None)
 
 
 def _start_pool(workers: int) -> 'Pool':
     """A pool of ``workers`` processes, forked where the platform allows (fast, and the
-    workers inherit the imported modules). ``multiprocessing`` is imported only here (~5 ms)."""
+    workers inherit the imported modules). ``multiprocessing`` is imported only here."""
     import multiprocessing
 
     method = 'fork' if 'fork' in multiprocessing.get_all_start_methods() else 'spawn'
@@ -200,22 +191,18 @@ def evaluate_openlane_dirs(
         on_frame (callable, optional): called as ``on_frame(frame, result)`` in list order.
         gt_cache (str, optional): a ``.npz`` of the decoded GT (:mod:`.openlane_gt_cache`):
             read instead of the GT JSON when it holds exactly these frames and files, written
-            (or rewritten) after an evaluation that decoded them; the GT reader's fast-path
-            counts are then those of this run's decoding only.
+            (or rewritten) after an evaluation that decoded them.
 
     Returns:
-        tuple[dict, DirEvalPlan]: the metrics of :meth:`OpenLaneAccumulator.summary` and the
-        evaluation plan (frames, ignored prediction files, fast-path counts, what was done
-        with the GT cache).
+        tuple[dict, DirEvalPlan]: the metrics of :meth:`LaneMetricAccumulator.summary` and the
+        evaluation plan (frames, ignored prediction files, what was done with the GT cache).
     """
     check_eval_mode(mode)
     if workers < 0 or chunk_size < 1:
         raise ValueError(f'workers must be >= 0 (0: in this process) and chunk_size >= 1, got '
                          f'{workers}, {chunk_size}')
-    take_counts()  # counts of earlier work in this process (or its forks) are not this run's
     pool = _start_pool(workers) if workers > 0 else None
     bar = None
-    counts: Tuple[Dict[str, int], Dict[str, int]] = ({}, {})
     try:
         plan = plan_dir_eval(gt_dir, pred_dir, test_list)
         if workers > 0:  # a few chunks per worker, so that the workers finish together
@@ -231,15 +218,14 @@ def evaluate_openlane_dirs(
                           cached[start:start + len(chunk)] if cached is not None else None,
                           decoded is not None) for start, chunk in zip(starts, chunks)]
         if progress and plan.frames:
-            from mmengine.utils import ProgressBar  # imported only when shown (~0.1 s)
+            from mmengine.utils import ProgressBar  # imported only when shown
             bar = ProgressBar(len(plan.frames), file=sys.stderr)
-        accumulator = OpenLaneAccumulator()
+        accumulator = LaneMetricAccumulator()
         outputs = pool.imap(_evaluate_chunk, jobs) if pool else map(_evaluate_chunk, jobs)
-        for chunk, (batch, chunk_counts, chunk_gt) in zip(chunks, outputs):
+        for chunk, (batch, chunk_gt) in zip(chunks, outputs):
             accumulator.add_batch(batch)
             if decoded is not None:
                 decoded.extend(chunk_gt)
-            merge_counts(counts, chunk_counts)
             if on_frame is not None:
                 for frame, result in zip(chunk, batch.frame_results()):
                     on_frame(frame, result)
@@ -259,5 +245,4 @@ def evaluate_openlane_dirs(
             save_gt_cache(gt_cache, gt_dir, plan.frames, decoded)
             cache_state = (GTCacheState('written') if reason == 'no cache file' else
                            GTCacheState('rebuilt', reason))
-    return accumulator.summary(mode), plan._replace(fallbacks=counts[0], paths=counts[1],
-                                                    gt_cache=cache_state)
+    return accumulator.summary(mode), plan._replace(gt_cache=cache_state)

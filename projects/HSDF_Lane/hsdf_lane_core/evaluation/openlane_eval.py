@@ -40,12 +40,12 @@ from .lane_matching import assign_lanes_in_frames
 from .lane_resampling import resample_lane_columns
 from .openlane_protocol import (BEVLANEDET_MODE, COUNT_KEYS, EVAL_MODES, OFFICIAL_MODE,
                                 OPENLANE_PROTOCOL, FrameBatchResult, LaneGroups,
-                                OpenLaneFrameResult, OpenLaneInputError, OpenLaneProtocol,
+                                OpenLaneFrameResult, LaneInputError, OpenLaneProtocol,
                                 check_eval_mode)
 
 __all__ = [
     'BEVLANEDET_MODE', 'EVAL_MODES', 'OFFICIAL_MODE', 'OPENLANE_PROTOCOL', 'FrameBatchResult',
-    'LaneGroups', 'OpenLaneFrameResult', 'OpenLaneInputError', 'OpenLaneProtocol',
+    'LaneGroups', 'OpenLaneFrameResult', 'LaneInputError', 'OpenLaneProtocol',
     'check_eval_mode', 'evaluate_frame', 'evaluate_frame_batch'
 ]
 
@@ -202,12 +202,12 @@ def _evaluate_batch(frames: Sequence[Tuple[LaneGroups, LaneGroups]], names: Sequ
     if not np.isfinite(visibility).all():
         frame, _, lane = _describe_lane(int(lane_ids[~np.isfinite(visibility)][0]), lane_frame,
                                         lane_is_gt, frame_lane_start)
-        raise OpenLaneInputError(f'{names[frame]}: GT lane {lane} visibility has NaN/inf')
+        raise LaneInputError(f'{names[frame]}: GT lane {lane} visibility has NaN/inf')
     xyz, lane_ids = _select_points(xyz, lane_ids, visibility, lane_is_gt, mode, protocol)
     if not np.isfinite(xyz).all():
         bad = int(lane_ids[~np.isfinite(xyz).all(axis=0)][0])
         frame, what, lane = _describe_lane(bad, lane_frame, lane_is_gt, frame_lane_start)
-        raise OpenLaneInputError(f'{names[frame]}: {what} lane {lane} has NaN/inf coordinates' +
+        raise LaneInputError(f'{names[frame]}: {what} lane {lane} has NaN/inf coordinates' +
                                  (' among its visible points' if what == 'GT' else ''))
     xyz, counts, lanes = _crop_to_sample_range(xyz, lane_ids, num_lanes, protocol)
     y_samples = protocol.y_samples
@@ -217,7 +217,7 @@ def _evaluate_batch(frames: Sequence[Tuple[LaneGroups, LaneGroups]], names: Sequ
         bad = int(lanes[np.flatnonzero(~finite)[0]])
         frame, what, _ = _describe_lane(bad, lane_frame, lane_is_gt, frame_lane_start)
         kind = lanes[(lane_frame[lanes] == frame) & (lane_is_gt[lanes] == lane_is_gt[bad])]
-        raise OpenLaneInputError(
+        raise LaneInputError(
             f'{names[frame]}: a {what} lane (number {int(np.flatnonzero(kind == bad)[0])} after '
             'pruning) has two points with the same y at an end of its sampled range, so its '
             'resampled x/z are not finite (the official kit turns this into NaN errors); '
@@ -258,7 +258,7 @@ def evaluate_frame_batch(frames: Sequence[Tuple[LaneGroups, LaneGroups]],
         FrameBatchResult: (F, 6) counts and the per-match errors in frame order.
 
     Raises:
-        OpenLaneInputError: on NaN/inf values or duplicate end points, naming the first
+        LaneInputError: on NaN/inf values or duplicate end points, naming the first
             frame (in order) that has one, as a frame-by-frame run would.
     """
     check_eval_mode(mode)
@@ -268,7 +268,7 @@ def evaluate_frame_batch(frames: Sequence[Tuple[LaneGroups, LaneGroups]],
                                 *[np.zeros(0) for _ in range(4)])
     try:
         return _evaluate_batch(frames, names, mode, protocol)
-    except OpenLaneInputError:
+    except LaneInputError:
         if len(frames) == 1:
             raise
         for frame, name in zip(frames, names):  # re-raises the first frame's error
@@ -280,10 +280,10 @@ def _check_lanes(lanes: Sequence, what: str, frame_name: str, allow_empty: bool)
     for idx, lane in enumerate(lanes):
         if not isinstance(lane, np.ndarray) or lane.ndim != 2 or lane.shape[1] != 3:
             shape = getattr(lane, 'shape', type(lane).__name__)
-            raise OpenLaneInputError(f'{frame_name}: {what} lane {idx} must be an (n, 3) '
+            raise LaneInputError(f'{frame_name}: {what} lane {idx} must be an (n, 3) '
                                      f'array of (x, y, z) rows, got {shape}')
         if lane.shape[0] == 0 and not allow_empty:
-            raise OpenLaneInputError(f'{frame_name}: {what} lane {idx} has no points')
+            raise LaneInputError(f'{frame_name}: {what} lane {idx} has no points')
 
 
 def _as_groups(lanes: Sequence[np.ndarray], visibility: List[np.ndarray],
@@ -322,21 +322,21 @@ def evaluate_frame(gt_lanes: Sequence[np.ndarray],
         OpenLaneFrameResult: counts and per-match errors of the frame.
 
     Raises:
-        OpenLaneInputError: on malformed lanes, mismatched lengths or non-finite values.
+        LaneInputError: on malformed lanes, mismatched lengths or non-finite values.
     """
     check_eval_mode(mode)
     if not (len(gt_lanes) == len(gt_visibility) == len(gt_categories)):
-        raise OpenLaneInputError(
+        raise LaneInputError(
             f'{frame_name}: got {len(gt_lanes)} GT lanes, {len(gt_visibility)} visibility '
             f'arrays and {len(gt_categories)} categories')
     if len(pred_lanes) != len(pred_categories):
-        raise OpenLaneInputError(f'{frame_name}: got {len(pred_lanes)} predicted lanes and '
+        raise LaneInputError(f'{frame_name}: got {len(pred_lanes)} predicted lanes and '
                                  f'{len(pred_categories)} categories')
     _check_lanes(gt_lanes, 'GT', frame_name, allow_empty=True)
     _check_lanes(pred_lanes, 'predicted', frame_name, allow_empty=False)
     for idx, (lane, visibility) in enumerate(zip(gt_lanes, gt_visibility)):
         if np.shape(visibility) != (lane.shape[0], ):
-            raise OpenLaneInputError(f'{frame_name}: GT lane {idx} has {lane.shape[0]} points '
+            raise LaneInputError(f'{frame_name}: GT lane {idx} has {lane.shape[0]} points '
                                      f'but visibility of shape {np.shape(visibility)}')
     gt = _as_groups(gt_lanes, [np.asarray(v, dtype=np.float64) for v in gt_visibility],
                     gt_categories)

@@ -109,7 +109,7 @@ def save_gt_cache(path: str, gt_dir: str, frames: Sequence[str],
         visibility=np.concatenate([np.zeros(0)] + [group.visibility for group in groups]),
         categories=np.concatenate([np.zeros(0, np.int64)] +
                                   [group.categories for group in groups]))
-    import tempfile  # only when a cache is written (~3 ms of imports otherwise)
+    import tempfile  # only when a cache is written
     handle, temporary = tempfile.mkstemp(suffix='.npz', dir=directory)
     try:
         with os.fdopen(handle, 'wb') as file:

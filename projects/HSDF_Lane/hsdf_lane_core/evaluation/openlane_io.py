@@ -11,24 +11,21 @@ z up) in increasing y.
 
 :func:`read_gt_groups` / :func:`read_pred_groups` return the lanes back to back
 (:class:`LaneGroups`, what the evaluation core works on); :func:`load_gt_frame` /
-:func:`load_pred_frame` the same as per-lane lists. Well-formed prediction files are decoded
-by a typed ``msgspec`` decoder, anything else by ``json`` and :func:`parse_pred_frame`,
-whose messages name the file, lane and field that is wrong.
+:func:`load_pred_frame` the same as per-lane lists. Both files are read by
+:mod:`.openlane_reader`; a prediction file it does not accept is decoded by ``json`` and
+validated by :func:`parse_pred_frame`, whose messages name the file, lane and field that is
+wrong.
 """
 import json
 import os
 import os.path as osp
-import struct
-from typing import Iterator, List, NamedTuple, Optional, Sequence, Tuple, Union
+from typing import List, NamedTuple, Optional, Sequence, Union
 
-import msgspec
 import numpy as np
 
 from ..camera_frames import openlane_lane_to_ground_unchecked
-from .fast_path import record_fallback
-from .openlane_gt_numbers import _json_number_rows, decoder_name
-from .openlane_gt_reader import read_openlane_gt
-from .openlane_protocol import LaneGroups, OpenLaneInputError
+from .openlane_protocol import LaneGroups, LaneInputError
+from .openlane_reader import decode_pred_lanes, read_openlane_gt
 
 
 class OpenLaneFrame(NamedTuple):
@@ -53,32 +50,6 @@ def _to_frame(groups: LaneGroups) -> OpenLaneFrame:
     lanes = np.split(groups.points, cuts) if groups.counts.shape[0] else []
     visibility = np.split(groups.visibility, cuts) if groups.counts.shape[0] else []
     return OpenLaneFrame(groups.file_path, lanes, visibility, groups.categories.tolist())
-
-
-class _PredLane(msgspec.Struct):
-    xyz: List[Tuple[float, float, float]]
-    category: int
-
-
-class _PredFrame(msgspec.Struct):
-    lane_lines: List[_PredLane]
-    file_path: str = ''
-
-
-class _RawPredLane(msgspec.Struct):
-    xyz: msgspec.Raw
-    category: int
-
-
-class _RawPredFrame(msgspec.Struct):
-    lane_lines: List[_RawPredLane]
-    file_path: str = ''
-
-
-_PRED_DECODER = msgspec.json.Decoder(_PredFrame)
-#: msgspec checks the JSON of the whole file and keeps each lane's ``xyz`` as raw bytes for
-#: the compiled number decoder.
-_RAW_PRED_DECODER = msgspec.json.Decoder(_RawPredFrame)
 
 
 def frame_key(path: str) -> str:
@@ -107,11 +78,11 @@ def read_frame_list(list_file: str) -> List[str]:
         list[str]: the non-empty lines, stripped, in file order.
 
     Raises:
-        OpenLaneInputError: if the file is missing, or a line is absolute, is not of the form
+        LaneInputError: if the file is missing, or a line is absolute, is not of the form
             ``<split>/<segment>/<ts>.jpg`` or repeats a frame (``file:line`` in the message).
     """
     if not osp.isfile(list_file):
-        raise OpenLaneInputError(f'frame list {list_file} does not exist '
+        raise LaneInputError(f'frame list {list_file} does not exist '
                                  f'(resolved: {osp.abspath(list_file)})')
     with open(list_file, encoding='utf-8') as handle:
         lines = [line.strip() for line in handle]
@@ -120,14 +91,14 @@ def read_frame_list(list_file: str) -> List[str]:
         if not line:
             continue
         if osp.isabs(line):
-            raise OpenLaneInputError(f'{list_file}:{number}: frame paths must be relative to '
+            raise LaneInputError(f'{list_file}:{number}: frame paths must be relative to '
                                      f'the GT/prediction roots, got {line!r}')
         if not line.endswith('.jpg') or line.replace('\\', '/').count('/') < 2:
-            raise OpenLaneInputError(f'{list_file}:{number}: expected '
+            raise LaneInputError(f'{list_file}:{number}: expected '
                                      f'"<split>/<segment>/<ts>.jpg", got {line!r}')
         key = frame_key(line)
         if key in seen:
-            raise OpenLaneInputError(f'{list_file}:{number}: frame {line!r} already listed on '
+            raise LaneInputError(f'{list_file}:{number}: frame {line!r} already listed on '
                                      f'line {seen[key]}')
         seen[key] = number
         frames.append(line)
@@ -137,7 +108,7 @@ def read_frame_list(list_file: str) -> List[str]:
 def list_json_files(root: str) -> List[str]:
     """All ``*.json`` under ``root`` as sorted root-relative posix paths."""
     if not osp.isdir(root):
-        raise OpenLaneInputError(f'directory {root} does not exist')
+        raise LaneInputError(f'directory {root} does not exist')
     found = []
     for directory, subdirs, files in os.walk(root):
         subdirs.sort()
@@ -153,7 +124,7 @@ def _read_bytes(path: str, what: str) -> bytes:
         with open(path, 'rb', buffering=0) as handle:
             return handle.readall()
     except FileNotFoundError:
-        raise OpenLaneInputError(f'{what} file {path} does not exist') from None
+        raise LaneInputError(f'{what} file {path} does not exist') from None
 
 
 def read_gt_groups(path: str) -> LaneGroups:
@@ -170,7 +141,7 @@ def read_gt_groups(path: str) -> LaneGroups:
         the categories.
 
     Raises:
-        OpenLaneInputError: a missing file; :class:`~..input_errors.LaneDataError` for a file
+        LaneInputError: a missing file; :class:`~..input_errors.LaneDataError` for a file
             that breaks the annotation rules (:mod:`..openlane_annotation`), with the message
             the datasets give for it.
     """
@@ -187,7 +158,7 @@ def load_gt_frame(path: str) -> OpenLaneFrame:
 
 def _field(container: dict, name: str, source: str):
     if name not in container:
-        raise OpenLaneInputError(f'{source}: missing field "{name}"')
+        raise LaneInputError(f'{source}: missing field "{name}"')
     return container[name]
 
 
@@ -202,76 +173,45 @@ def parse_pred_frame(content, source: str) -> OpenLaneFrame:
         OpenLaneFrame: predicted lanes (m_j, 3) with all-ones visibility.
 
     Raises:
-        OpenLaneInputError: naming the file, lane and field that is wrong.
+        LaneInputError: naming the file, lane and field that is wrong.
     """
     if not isinstance(content, dict):
-        raise OpenLaneInputError(f'{source}: top level must be a JSON object')
+        raise LaneInputError(f'{source}: top level must be a JSON object')
     lanes_json = _field(content, 'lane_lines', source)
     if not isinstance(lanes_json, list):
-        raise OpenLaneInputError(f'{source}: "lane_lines" must be a list')
+        raise LaneInputError(f'{source}: "lane_lines" must be a list')
     file_path = content.get('file_path', '')
     if not isinstance(file_path, str):
-        raise OpenLaneInputError(f'{source}: "file_path" must be a string')
+        raise LaneInputError(f'{source}: "file_path" must be a string')
     lanes, categories = [], []
     for idx, lane in enumerate(lanes_json):
         where = f'{source}: lane_lines[{idx}]'
         if not isinstance(lane, dict):
-            raise OpenLaneInputError(f'{where} is not an object')
+            raise LaneInputError(f'{where} is not an object')
         try:
-            points = np.asarray(_field(lane, 'xyz', where), dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            raise OpenLaneInputError(f'{where}.xyz is not a number array: {err}') from None
+            points = np.asarray(_field(lane, 'xyz', where))
+        except ValueError as err:  # ragged rows
+            raise LaneInputError(f'{where}.xyz is not a number array: {err}') from None
+        if points.size and points.dtype.kind not in 'biuf':  # strings, null, objects
+            raise LaneInputError(f'{where}.xyz is not a number array (it holds '
+                                 f'{points.dtype.name} values)')
+        points = points.astype(np.float64, copy=False)
         if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
-            raise OpenLaneInputError(f'{where}.xyz must be a non-empty [n, 3] list of '
+            raise LaneInputError(f'{where}.xyz must be a non-empty [n, 3] list of '
                                      f'[x, y, z] ground-frame rows, got shape {points.shape}')
         if not np.isfinite(points).all():
-            raise OpenLaneInputError(f'{where}.xyz has NaN/inf coordinates')
+            raise LaneInputError(f'{where}.xyz has NaN/inf coordinates')
         category = _field(lane, 'category', where)
         if not isinstance(category, int) or isinstance(category, bool):
-            raise OpenLaneInputError(f'{where}.category must be an integer, got {category!r}')
+            raise LaneInputError(f'{where}.category must be an integer, got {category!r}')
         lanes.append(points)
         categories.append(category)
     return OpenLaneFrame(file_path, lanes, [np.ones(len(lane)) for lane in lanes], categories)
 
 
-def _decode_pred_compiled(data: bytes) -> Optional[LaneGroups]:
-    """:func:`_decode_pred_fast` with the compiled number decoder for the points."""
-    try:
-        frame = _RAW_PRED_DECODER.decode(data)
-    except (msgspec.DecodeError, UnicodeDecodeError):
-        return None
-    lanes = [_json_number_rows.decode_number_grid(lane.xyz, 3) for lane in frame.lane_lines]
-    if any(lane is None or not lane for lane in lanes):  # another layout, or an empty lane
-        return None
-    points = np.frombuffer(bytearray().join(lanes)).reshape(-1, 3)  # one copy, writeable
-    counts = np.array([len(lane) // 24 for lane in lanes], dtype=np.int64)
-    return LaneGroups(frame.file_path, points, counts, np.ones(points.shape[0]),
-                      np.array([lane.category for lane in frame.lane_lines], dtype=np.int64))
-
-
-def _decode_pred_fast(data: bytes) -> Optional[LaneGroups]:
-    """Typed ``msgspec`` decode of a well-formed prediction JSON; None for anything else.
-    The numbers are decoded by the compiled decoder where it is used
-    (:func:`.openlane_gt_numbers.decoder_name`), else by ``msgspec``."""
-    if decoder_name() == 'compiled':
-        return _decode_pred_compiled(data)
-    try:
-        frame = _PRED_DECODER.decode(data)
-    except (msgspec.DecodeError, UnicodeDecodeError):
-        return None
-    flat = [value for lane in frame.lane_lines for point in lane.xyz for value in point]
-    counts = np.array([len(lane.xyz) for lane in frame.lane_lines], dtype=np.int64)
-    # struct packs Python floats into doubles faster than np.array (and gives a copy).
-    points = np.frombuffer(bytearray(struct.pack(f'{len(flat)}d', *flat))).reshape(-1, 3)
-    if (counts == 0).any() or not np.isfinite(points).all():
-        return None
-    return LaneGroups(frame.file_path, points, counts, np.ones(points.shape[0]),
-                      np.array([lane.category for lane in frame.lane_lines], dtype=np.int64))
-
-
 def read_pred_groups(path: str) -> LaneGroups:
-    """Read one prediction JSON: ``msgspec`` for well-formed files, else the validating
-    :func:`parse_pred_frame` (which names what is wrong).
+    """Read one prediction JSON (:func:`.openlane_reader.decode_pred_lanes`); a file that it
+    does not accept is validated by :func:`parse_pred_frame` (which names what is wrong).
 
     Args:
         path (str): prediction JSON file.
@@ -281,18 +221,17 @@ def read_pred_groups(path: str) -> LaneGroups:
         categories.
 
     Raises:
-        OpenLaneInputError: unreadable file, malformed JSON, missing fields, wrong shapes.
+        LaneInputError: unreadable file, malformed JSON, missing fields, wrong shapes.
     """
     data = _read_bytes(path, 'prediction')
-    groups = _decode_pred_fast(data)
+    groups = decode_pred_lanes(data)
     if groups is not None:
         return groups
     try:
         content = json.loads(data)
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise OpenLaneInputError(f'{path}: malformed JSON: {err}') from None
+        raise LaneInputError(f'{path}: malformed JSON: {err}') from None
     frame = parse_pred_frame(content, path)
-    record_fallback('pred_validating_path')  # valid, yet the typed decoder declined it
     counts = np.array([lane.shape[0] for lane in frame.lanes], dtype=np.int64)
     points = np.concatenate(frame.lanes) if frame.lanes else np.zeros((0, 3))
     return LaneGroups(frame.file_path, points, counts, np.ones(points.shape[0]),
@@ -333,12 +272,6 @@ def write_pred_frame(pred_dir: str, file_path: str, lanes: Sequence[np.ndarray],
     with open(path, 'w', encoding='utf-8') as handle:
         json.dump(pred_frame_to_json(file_path, lanes, categories), handle, separators=(',', ':'))
     return path
-
-
-def iter_chunks(items: Sequence, chunk_size: int) -> Iterator[Sequence]:
-    """Consecutive slices of ``items`` of at most ``chunk_size`` elements."""
-    for start in range(0, len(items), chunk_size):
-        yield items[start:start + chunk_size]
 
 
 def check_frame_join(gt_frame: Union[OpenLaneFrame, LaneGroups],

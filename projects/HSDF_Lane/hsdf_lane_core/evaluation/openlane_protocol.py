@@ -11,7 +11,7 @@ from typing import List, NamedTuple, Tuple
 
 import numpy as np
 
-from ..input_errors import OpenLaneInputError  # noqa: F401 (re-exported)
+from ..input_errors import LaneInputError  # noqa: F401 (re-exported)
 
 OFFICIAL_MODE = 'official'
 BEVLANEDET_MODE = 'bevlanedet'

@@ -8,10 +8,8 @@ from mmengine.evaluator import BaseMetric
 from mmengine.logging import print_log
 
 from ...registry import METRICS
-from ..functional import (APOLLO_PROB_THRESHOLDS, OpenLaneAccumulator,
-                          evaluate_apollo_frame_thresholds, frame_key, summarize_apollo,
-                          take_counts)
-from .fast_path_report import log_fast_path_counts
+from ..functional import (APOLLO_PROB_THRESHOLDS, LaneMetricAccumulator,
+                          evaluate_apollo_frame_thresholds, frame_key, summarize_apollo)
 from .sample_fields import (as_sample_dict, gt_lanes, lane_points, lane_vector, sample_field,
                             sample_name)
 
@@ -25,8 +23,7 @@ class ApolloLaneMetric(BaseMetric):
     interpolated P(R) curve, and reports F1, recall, precision and the x/z errors at the
     threshold with the highest F. Frames are deduplicated by ``file_path``. Only the lane
     lines carried by ``pred_lanes_3d`` / ``gt_lanes_3d`` are scored (Gen-LaneNet also scores
-    centre lines, which this model does not predict). The evaluation core's fast-path
-    counters are logged once per evaluation (``docs/evaluation.md``, "Fast-path report").
+    centre lines, which this model does not predict).
 
     Args:
         thresholds (Sequence[float], optional): probability thresholds; defaults to
@@ -67,7 +64,7 @@ class ApolloLaneMetric(BaseMetric):
                                                              self.thresholds,
                                                              frame_name=name)
             self.results.append(
-                dict(key=frame_key(name), results=per_threshold, counts=take_counts()))
+                dict(key=frame_key(name), results=per_threshold))
 
     def compute_metrics(self, results: list) -> Dict[str, float]:
         """AP and the best-F metrics of the unique frames.
@@ -82,8 +79,7 @@ class ApolloLaneMetric(BaseMetric):
         if len(unique) < len(results):
             print_log(f'ApolloLaneMetric: dropped {len(results) - len(unique)} repeated frames',
                       logger='current')
-        log_fast_path_counts('ApolloLaneMetric', (item['counts'] for item in unique.values()))
-        accumulators = [OpenLaneAccumulator() for _ in self.thresholds]
+        accumulators = [LaneMetricAccumulator() for _ in self.thresholds]
         for item in unique.values():
             for accumulator, result in zip(accumulators, item['results']):
                 accumulator.add(result)

@@ -10,10 +10,9 @@ from mmengine.evaluator import BaseMetric
 from mmengine.logging import print_log
 
 from ...registry import METRICS
-from ..functional import (OFFICIAL_MODE, OpenLaneAccumulator, check_eval_mode, evaluate_frame,
-                          frame_key, json_path, load_gt_frame, read_frame_list, take_counts,
+from ..functional import (OFFICIAL_MODE, LaneMetricAccumulator, check_eval_mode, evaluate_frame,
+                          frame_key, json_path, load_gt_frame, read_frame_list,
                           write_pred_frame)
-from .fast_path_report import log_fast_path_counts
 from .sample_fields import (as_sample_dict, count_unseen_frames, gt_lanes, lane_points,
                             lane_vector, sample_field, sample_name, skipped_frame_names)
 
@@ -27,9 +26,7 @@ class OpenLaneMetric(BaseMetric):
     sums and per-match errors travel to rank 0, keyed by ``file_path``. :meth:`compute_metrics`
     drops repeated frames (the padding of distributed samplers), then aggregates exactly like
     one process: counts are summed and the errors averaged over matched pairs, so the result
-    does not depend on the world size. The evaluation core's fast-path counters (what
-    ``tools/eval_openlane.py`` prints) are logged once per evaluation, with a warning when a
-    fast path declined an input (``docs/evaluation.md``, "Fast-path report").
+    does not depend on the world size.
 
     Args:
         mode (str): ``'official'`` (default) or ``'bevlanedet'``.
@@ -148,7 +145,6 @@ class OpenLaneMetric(BaseMetric):
             self.results.append(
                 dict(key=frame_key(name),
                      result=result,
-                     counts=take_counts(),
                      skipped=skipped_frame_names(sample)))
 
     def _unique(self, results: list) -> list:
@@ -183,7 +179,6 @@ class OpenLaneMetric(BaseMetric):
                 f'{self.outfile_prefix}',
                 logger='current')
             return {}
-        log_fast_path_counts('OpenLaneMetric', (item['counts'] for item in results))
         metrics = self._summary('', results)
         self._check_scenario_lists()
         unevaluated = []
@@ -213,7 +208,7 @@ class OpenLaneMetric(BaseMetric):
             level=logging.WARNING)
 
     def _summary(self, prefix: str, results: list) -> Dict[str, float]:
-        accumulator = OpenLaneAccumulator()
+        accumulator = LaneMetricAccumulator()
         for item in results:
             accumulator.add(item['result'])
         return {

@@ -3,7 +3,7 @@
 import numpy as np
 
 from projects.HSDF_Lane.hsdf_lane_core.evaluation import (ERROR_KEYS, FrameBatchResult,
-                                                                OpenLaneAccumulator,
+                                                                LaneMetricAccumulator,
                                                                 OpenLaneFrameResult)
 
 
@@ -16,7 +16,7 @@ def frame(r, p, c, gt, pred, errors):
 
 
 def test_rates_are_ratios_of_global_sums_and_errors_means_over_pairs():
-    accumulator = OpenLaneAccumulator()
+    accumulator = LaneMetricAccumulator()
     accumulator.add(frame(1, 2, 2, 4, 2, [0.1, -1.0]))
     accumulator.add(frame(3, 3, 1, 4, 6, [0.3, 0.5, 0.7]))
     metrics = accumulator.summary()
@@ -35,7 +35,7 @@ def test_merge_in_order_equals_one_pass():
         frame(0, 1, 0, 3, 1, [0.125, 0.5]),
         frame(2, 2, 2, 2, 2, [])
     ]
-    single, first, second = OpenLaneAccumulator(), OpenLaneAccumulator(), OpenLaneAccumulator()
+    single, first, second = LaneMetricAccumulator(), LaneMetricAccumulator(), LaneMetricAccumulator()
     for item in frames:
         single.add(item)
     first.add(frames[0])
@@ -46,7 +46,7 @@ def test_merge_in_order_equals_one_pass():
 
 
 def test_bevlanedet_rule_adds_epsilon_and_reports_no_category():
-    accumulator = OpenLaneAccumulator()
+    accumulator = LaneMetricAccumulator()
     accumulator.add(frame(1, 1, 1, 2, 4, [0.1]))
     metrics = accumulator.summary('bevlanedet')
     recall, precision = 1 / (2 + 1e-6), 1 / (4 + 1e-6)
@@ -64,7 +64,7 @@ def test_a_batch_result_adds_and_splits_like_its_frames():
     batch = FrameBatchResult(
         np.array([[1, 1, 1, 2, 2, 1], [0, 1, 0, 3, 1, 2], [2, 2, 2, 2, 2, 0]]),
         *[np.concatenate([getattr(item, key) for item in frames]) for key in ERROR_KEYS])
-    one_by_one, batched = OpenLaneAccumulator(), OpenLaneAccumulator()
+    one_by_one, batched = LaneMetricAccumulator(), LaneMetricAccumulator()
     for item in frames:
         one_by_one.add(item)
     batched.add_batch(batch)

@@ -1,18 +1,21 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Global aggregation of per-frame OpenLane results (the kit's ``bench_one_submit``).
+"""Global aggregation of per-frame lane results, shared by the OpenLane and Apollo-Sim
+evaluations (the kits' ``bench_one_submit``), and the chunks frames are streamed in.
 
 Rates are ratios of sums over all frames, never means of per-frame rates:
 recall = sum recall_tp / sum gt_count, precision = sum precision_tp / sum pred_count,
 F1 = 2PR / (P + R), category accuracy = sum category_hits / sum match_count. The official
-kit adds 1e-6 to a denominator only when it would be 0; the ``'bevlanedet'`` variant always
-adds it (and 1e-6 to R + P) and reports no category accuracy. The x/z errors are the mean over
-all matches of all frames (one value per matched pair), after dropping the -1 sentinels.
+OpenLane kit adds 1e-6 to a denominator only when it would be 0; the ``'bevlanedet'`` variant
+always adds it (and 1e-6 to R + P) and reports no category accuracy. The x/z errors are the
+mean over all matches of all frames (one value per matched pair), after dropping the -1
+sentinels (Apollo-Sim reads the sums and error values and applies its own rules,
+:mod:`.apollo_eval`).
 
 The accumulator keeps integer sums and the error values in frame order, so a set evaluated in
 shards and merged in order gives exactly the numbers of a single pass.
 """
 from array import array
-from typing import Dict, Optional
+from typing import Dict, Iterator, Optional, Sequence
 
 import numpy as np
 
@@ -28,7 +31,13 @@ def _safe_ratio(numerator: int, denominator: int, mode: str) -> float:
     return numerator / denominator
 
 
-class OpenLaneAccumulator:
+def iter_chunks(items: Sequence, chunk_size: int) -> Iterator[Sequence]:
+    """Consecutive slices of ``items`` of at most ``chunk_size`` elements."""
+    for start in range(0, len(items), chunk_size):
+        yield items[start:start + chunk_size]
+
+
+class LaneMetricAccumulator:
     """Running sums of :class:`OpenLaneFrameResult` for one frame list.
 
     Memory grows by 32 bytes per matched pair and nothing per frame otherwise.
@@ -57,7 +66,7 @@ class OpenLaneAccumulator:
             values = np.ascontiguousarray(getattr(batch, key), dtype=np.float64)
             self._errors[key].frombytes(values.tobytes())
 
-    def merge(self, other: 'OpenLaneAccumulator') -> None:
+    def merge(self, other: 'LaneMetricAccumulator') -> None:
         """Append another accumulator's frames after this one's."""
         self.num_frames += other.num_frames
         for key in COUNT_KEYS:
