@@ -59,6 +59,44 @@ def _annotation(**lane_changes):
     return dict(file_path=FRAME, intrinsic=K, extrinsic=EXTRINSIC, lane_lines=[lane])
 
 
+#: A bad token in an annotation row (visible or not): (file, lane changes, the row holding
+#: the token, the token). The token replaces the last point's value of the row.
+_HIDDEN_TAIL = dict(visibility=[1.0, 1.0, 0.0, 0.0])
+BAD_TOKEN_FILES = [
+    ('annotations/xyz_string_invisible.json', _HIDDEN_TAIL, 'xyz', '"abc"'),
+    ('annotations/xyz_null_invisible.json', _HIDDEN_TAIL, 'xyz', 'null'),
+    ('annotations/xyz_nan_token_invisible.json', _HIDDEN_TAIL, 'xyz', 'NaN'),
+    ('annotations/xyz_infinity_invisible.json', _HIDDEN_TAIL, 'xyz', 'Infinity'),
+    ('annotations/xyz_1e999_invisible.json', _HIDDEN_TAIL, 'xyz', '1e999'),
+    ('annotations/xyz_null_visible.json', {}, 'xyz', 'null'),
+    ('annotations/visibility_string.json', {}, 'visibility', '"abc"'),
+    ('annotations/visibility_null.json', {}, 'visibility', 'null'),
+    ('annotations/visibility_nan_token.json', {}, 'visibility', 'NaN'),
+    ('annotations/visibility_1e999.json', {}, 'visibility', '1e999'),
+]
+
+
+def _with_token(content: dict, token: str) -> str:
+    return json.dumps(content).replace('"@@"', token)
+
+
+def write_bad_tokens():
+    """The files of :data:`BAD_TOKEN_FILES` and predictions with a bad token in a point."""
+    for rel, changes, field, token in BAD_TOKEN_FILES:
+        annotation = _annotation(**changes)
+        lane = annotation['lane_lines'][0]
+        if field == 'xyz':
+            lane['xyz'][1][3] = '@@'
+        else:
+            lane['visibility'][3] = '@@'
+        _write(rel, _with_token(annotation, token))
+    pred_lane = dict(xyz=[[1.7, 5.0, 0.0], [1.7, 10.0, '@@']], category=1)
+    for name, token in (('null_point', 'null'), ('string_point', '"abc"'),
+                        ('1e999_point', '1e999')):
+        _write(f'predictions/{name}.json',
+               _with_token(dict(file_path=FRAME, lane_lines=[pred_lane]), token))
+
+
 def main():
     jpeg, png = _image('.jpg'), _image('.png')
     _write('images/empty.jpg', b'')
@@ -99,6 +137,7 @@ def main():
     _write('predictions/missing_category.json', json.dumps(dict(
         file_path=FRAME, lane_lines=[dict(xyz=pred_lane['xyz'])])))
     _write('predictions/not_an_object.json', json.dumps([pred_lane]))
+    write_bad_tokens()
     _write('checkpoints/empty.pth', b'')
     _write('checkpoints/not_a_checkpoint.pth', b'PK\x03\x04 this is not a torch zip archive')
 

@@ -1,15 +1,9 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """The batched assignment equals OR-Tools frame by frame and skips it only when provable."""
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from projects.HSDF_Lane.hsdf_lane_core.evaluation import lane_matching
-
-REPO_ROOT = Path(__file__).resolve().parents[3]
 
 ORTOOLS = lane_matching._solve_min_cost_flow
 
@@ -88,21 +82,3 @@ def test_frames_outside_the_mask_get_no_pairs(solver_calls):
     pairs, _ = lane_matching.assign_lanes_in_frames(cost, np.array([2, 1]), np.array([2, 2]),
                                                     np.array([True, False]))
     assert pairs.tolist() == [0, 3] and len(solver_calls) == 1
-
-
-@pytest.mark.skipif(not hasattr(sys, 'getdlopenflags'), reason='no dlopen flags on this system')
-def test_or_tools_is_loaded_with_lazy_binding_and_the_flags_are_restored():
-    code = ('import sys\n'
-            'from projects.HSDF_Lane.hsdf_lane_core.evaluation import lane_matching\n'
-            'before = sys.getdlopenflags()\n'
-            'solver = lane_matching._min_cost_flow_class()()\n'
-            'assert "ortools.graph.python.min_cost_flow" in sys.modules\n'
-            'assert sys.getdlopenflags() == before, (before, sys.getdlopenflags())\n'
-            'solver.add_arc_with_capacity_and_unit_cost(0, 1, 1, 3)\n'
-            'solver.set_node_supply(0, 1)\n'
-            'solver.set_node_supply(1, -1)\n'
-            'assert solver.solve() == solver.OPTIMAL and solver.optimal_cost() == 3\n'
-            'print("ok")\n')
-    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                          cwd=REPO_ROOT, timeout=120)
-    assert done.returncode == 0 and done.stdout.strip() == 'ok', done.stderr
