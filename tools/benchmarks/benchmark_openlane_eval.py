@@ -3,10 +3,13 @@
 
 Writes an OpenLane-sized synthetic set (``openlane_eval_set.py``: about 280 KB of GT JSON
 per frame) plus official-format predictions, then runs the CLI end to end (a fresh process,
-JSON files on disk) with 1 and 2 workers, ``--repeats`` times each, and reports the best and
+JSON files on disk) for every ``--workers`` value, once untimed and then ``--repeats`` times,
+and reports the best and
 the median wall time, the median CPU time of all its processes (less sensitive than wall
 time to other load on the machine) and the peak resident memory of the process tree (from
-one more run, sampled every 5 ms so that the sampling does not slow the timed runs). Every setting must give the same metrics.
+one more run, sampled every 5 ms so that the sampling does not slow the timed runs). Every
+setting must give the same metrics. The first line names the machine (date, cores and CPU
+model, load average, versions); the last repeats the load average at the end.
 
 Timed processes run as Python runs on a user's machine: bytecode caching allowed and the
 caches of our evaluation package, the kit and a ``--baseline`` checkout written before the
@@ -37,6 +40,7 @@ import argparse
 import json
 import os
 import os.path as osp
+import platform
 import resource
 import statistics
 import subprocess
@@ -167,7 +171,7 @@ def time_cli(command: list) -> Tuple[float, float, str]:
 
 #: What every run of the CLI pays before reading a file: the interpreter and the libraries the
 #: evaluation imports (NumPy dominates: its 1.26 import loads OpenBLAS and most submodules).
-STARTUP_FLOOR = 'import argparse, json, msgspec, numpy'
+STARTUP_FLOOR = 'import argparse, json, numpy, simdjson'
 
 
 def startup_floor_seconds(repeats: int) -> Tuple[float, float]:
@@ -235,12 +239,15 @@ def quoted_kit(num_frames: int) -> KitFigure:
 
 def time_settings(root: str, settings: list, repeats: int) -> list:
     """Best / median wall, median CPU, peak memory and metrics of each CLI setting
-    ``(workers, script, gt_cache)``, timed round-robin (the GT cache written before)."""
+    ``(workers, script, gt_cache)``, timed round-robin after one untimed run of each (the GT
+    cache written before)."""
     commands = [
         cli_command(root, workers, osp.join(root, f'metrics_{idx}.json'), script, cached)
         for idx, (workers, script, cached) in enumerate(settings)
     ]
     runs = [[] for _ in settings]
+    for command in commands:  # the first run of each setting is not counted
+        time_cli(command)
     for _ in range(repeats):
         for command, setting_runs in zip(commands, runs):
             setting_runs.append(time_cli(command))
@@ -308,12 +315,31 @@ def bench_set(args, work_dir: str, num_frames: int) -> list:
     ]
     if write is not None:
         rows.append(_row(num_frames, size, 'writes cache', write, kit))
-    branches = timings[settings[0]]['metrics'].get('branches', {})
     rows.append(f'{"":>6} official kit ({kit.label}): {kit.seconds[0]:.2f}'
                 f'{"" if kit.seconds[0] == kit.seconds[1] else f"-{kit.seconds[1]:.2f}"} s, '
-                f'peak {kit.peak_mb:.0f} MB; F1 of this set {reference["F1"]:.4f}; '
-                f'branches {branches}')
+                f'peak {kit.peak_mb:.0f} MB; F1 of this set {reference["F1"]:.4f}')
     return rows
+
+
+def machine_line() -> str:
+    """Date, cores and CPU model, load average and the versions the timings depend on."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    cpu = platform.processor() or 'unknown CPU'
+    if osp.isfile('/proc/cpuinfo'):
+        with open('/proc/cpuinfo') as handle:
+            cpu = next((line.split(':', 1)[1].strip() for line in handle
+                        if line.startswith('model name')), cpu)
+    packages = []
+    for name in ('numpy', 'pysimdjson', 'msgspec', 'ortools'):
+        try:
+            packages.append(f'{name} {version(name)}')
+        except PackageNotFoundError:
+            packages.append(f'{name} -')
+    load = ' '.join(f'{value:.2f}' for value in os.getloadavg())
+    return (f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; {os.cpu_count()} cores, '
+            f'{cpu}; load average {load}; Python {platform.python_version()}, '
+            + ', '.join(packages))
 
 
 def main() -> None:
@@ -338,6 +364,7 @@ def main() -> None:
     args = parser.parse_args()
     work_dir = args.work_dir or tempfile.mkdtemp(prefix='openlane_bench_')
     print(f'work dir: {work_dir}')
+    print(f'machine: {machine_line()}')
     print('speed-up = kit time / our best time; kit ' +
           ('measured in this run on the same files' if args.kit else
            'figures QUOTED from docs/evaluation.md (no --kit given), not measured'))
@@ -361,6 +388,7 @@ def main() -> None:
     print(f'\n{header}\n' + '\n'.join(rows))
     print(f'start-up floor (best of {max(args.repeats, 5)}): interpreter + "{STARTUP_FLOOR}" '
           f'{floor:.3f} s (bare interpreter {bare:.3f} s)')
+    print(f'machine at the end: {machine_line()}')
 
 
 if __name__ == '__main__':

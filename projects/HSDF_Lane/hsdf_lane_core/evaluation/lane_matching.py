@@ -9,28 +9,17 @@ the order in which the arcs were added. We add them exactly as the kits do (sour
 then GT -> prediction arcs GT-major, then sink arcs) through OR-Tools' current
 ``ortools.graph.python.min_cost_flow`` API, so ties break the same way.
 
-Most frames need no solver at all: when ``G <= P`` and every GT row has a *unique* minimum,
-in pairwise different columns, the flow must send one unit through every GT row and any
-other assignment costs strictly more, so that assignment is the only optimum and every exact
-solver returns it (likewise per prediction column when ``G > P``). This test runs for all
-frames of a batch at once (:func:`assign_lanes_in_frames`); every other frame goes to
-OR-Tools, which is imported on first use. Whether the test is worth its code is measured in
-``docs/evaluation.md``, "Speed".
+Every frame handed to :func:`assign_lanes_in_frames` is solved by OR-Tools (imported on
+first use). A shortcut that skipped the solver for frames whose optimum is provably unique was
+measured at 1000 frames and removed (``docs/evaluation.md``, "Speed").
 """
 from typing import Optional, Tuple
 
 import numpy as np
 
-#: The shortcut is only taken for costs in [0, 2**31): far below the range where OR-Tools
-#: answers BAD_COST_RANGE (2**55 is solved, 2**62 is not), so for those the solver would
-#: report OPTIMAL. Other costs go to the solver, whose status the kits act upon.
-_SAFE_COST = 2**31
-
-
 def _solve_min_cost_flow(cost: np.ndarray) -> Tuple[np.ndarray, np.ndarray, bool]:
     """The kit's min-cost flow on one (G, P) cost matrix: the assigned GT and prediction
     indices and whether OR-Tools reported an optimal flow."""
-    # Imported on first use: a set whose frames all have a unique optimum never loads it.
     from ortools.graph.python.min_cost_flow import SimpleMinCostFlow
 
     num_gt, num_pred = cost.shape
@@ -70,51 +59,6 @@ def _solve_min_cost_flow(cost: np.ndarray) -> Tuple[np.ndarray, np.ndarray, bool
     return assigned // num_pred, assigned % num_pred, True
 
 
-def _unique_optima(cost: np.ndarray, num_gt: np.ndarray, num_pred: np.ndarray,
-                   pair_start: np.ndarray, frames: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """For the given frames, the pairs of those whose optimum is provably unique.
-
-    A frame's "lines" are its GT rows when G <= P, else its prediction columns; the frame
-    qualifies when every line has a unique minimum, in pairwise different partners, and its
-    costs lie in [0, _SAFE_COST).
-
-    Returns:
-        tuple[np.ndarray, np.ndarray]: the assigned pair indices of the qualifying frames and
-        a (len(frames),) bool mask of the frames that qualify.
-    """
-    by_row = num_gt[frames] <= num_pred[frames]
-    lines = np.where(by_row, num_gt[frames], num_pred[frames])
-    length = np.where(by_row, num_pred[frames], num_gt[frames])
-    line_frame = np.repeat(np.arange(frames.shape[0]), lines)
-    line_index = np.arange(line_frame.shape[0]) - (np.cumsum(lines) - lines)[line_frame]
-    # The cost of every line's entries, gathered line after line.
-    entry_line = np.repeat(np.arange(line_frame.shape[0]), length[line_frame])
-    entry = np.arange(
-        entry_line.shape[0]) - (np.cumsum(length[line_frame]) - length[line_frame])[entry_line]
-    row_wise = by_row[line_frame][entry_line]
-    line_of_entry = line_index[entry_line]
-    gt = np.where(row_wise, line_of_entry, entry)
-    pred = np.where(row_wise, entry, line_of_entry)
-    frame_of_entry = frames[line_frame[entry_line]]
-    pairs = pair_start[frame_of_entry] + gt * num_pred[frame_of_entry] + pred
-    line_cost = cost[pairs]
-    line_start = np.cumsum(length[line_frame]) - length[line_frame]
-    minimum = np.minimum.reduceat(line_cost, line_start)
-    at_minimum = line_cost == minimum[entry_line]
-    tied = np.add.reduceat(at_minimum.astype(np.int64), line_start) > 1
-    best = np.minimum.reduceat(np.where(at_minimum, entry, np.iinfo(np.int64).max), line_start)
-    order = np.lexsort((best, line_frame))
-    shared = np.zeros(line_frame.shape[0], dtype=bool)
-    repeated = (np.diff(line_frame[order]) == 0) & (np.diff(best[order]) == 0)
-    shared[order[1:][repeated]] = True
-    bad_line = tied | shared | (np.maximum.reduceat(line_cost, line_start) >= _SAFE_COST) | \
-        (minimum < 0)
-    unique = np.bincount(line_frame[bad_line], minlength=frames.shape[0]) == 0
-    chosen = unique[line_frame]
-    best_pairs = line_start[chosen] + best[chosen]
-    return pairs[best_pairs], unique
-
-
 def assign_lanes_in_frames(
         cost: np.ndarray,
         num_gt: np.ndarray,
@@ -143,9 +87,8 @@ def assign_lanes_in_frames(
     unsolved = np.zeros(num_gt.shape[0], dtype=bool)
     if frames.shape[0] == 0:
         return np.zeros(0, dtype=np.int64), unsolved
-    assigned, unique = _unique_optima(cost, num_gt, num_pred, pair_start, frames)
-    parts = [assigned]
-    for frame in frames[~unique].tolist():
+    parts = [np.zeros(0, dtype=np.int64)]
+    for frame in frames.tolist():
         start, columns = int(pair_start[frame]), int(num_pred[frame])
         matrix = cost[start:start + int(num_gt[frame]) * columns].reshape(-1, columns)
         gt_idx, pred_idx, solved = _solve_min_cost_flow(matrix)
