@@ -1,6 +1,6 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""OpenLaneMetric: prefixes, scenario lists, dedupe, score threshold, format_only, the
-fast-path report."""
+"""OpenLaneMetric: prefixes, scenario lists, dedupe, score threshold, format_only, GT read
+from a GT directory."""
 import json
 
 import numpy as np
