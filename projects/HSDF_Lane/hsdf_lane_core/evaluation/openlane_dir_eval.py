@@ -187,7 +187,7 @@ def evaluate_openlane_dirs(
             starts N worker processes (the rule of every tool, docs/evaluation.md).
         chunk_size (int): frames read and scored together (a task of a worker); with
             workers at most 1 / (4 x workers) of the frames.
-        progress (bool): show an mmengine progress bar on stderr.
+        progress (bool): show a progress bar (``tqdm``) on stderr.
         on_frame (callable, optional): called as ``on_frame(frame, result)`` in list order.
         gt_cache (str, optional): a ``.npz`` of the decoded GT (:mod:`.openlane_gt_cache`):
             read instead of the GT JSON when it holds exactly these frames and files, written
@@ -218,8 +218,8 @@ def evaluate_openlane_dirs(
                           cached[start:start + len(chunk)] if cached is not None else None,
                           decoded is not None) for start, chunk in zip(starts, chunks)]
         if progress and plan.frames:
-            from mmengine.utils import ProgressBar  # imported only when shown
-            bar = ProgressBar(len(plan.frames), file=sys.stderr)
+            from tqdm import tqdm  # imported only when shown
+            bar = tqdm(total=len(plan.frames), file=sys.stderr, unit='frame')
         accumulator = LaneMetricAccumulator()
         outputs = pool.imap(_evaluate_chunk, jobs) if pool else map(_evaluate_chunk, jobs)
         for chunk, (batch, chunk_gt) in zip(chunks, outputs):
@@ -235,8 +235,8 @@ def evaluate_openlane_dirs(
         if pool is not None:
             pool.terminate()
             pool.join()
-    if bar is not None:
-        bar.file.write('\n')
+        if bar is not None:
+            bar.close()
     cache_state = None
     if gt_cache is not None:
         if decoded is None:
