@@ -2,7 +2,7 @@
 """The datasets and the evaluation read annotations with one set of rules.
 
 OpenLane JSON: ``lane_parsing.load_openlane_json`` (datasets, info converters) and the
-evaluation's GT reader (``read_gt_groups``, its own fast decoder) must accept the same files
+evaluation's GT reader (``read_gt_groups``, on ``simdjson``) must accept the same files
 and reject the others with the same message, naming the file and the field. Apollo-Sim JSONL:
 the dataset's line tasks and the evaluation's ``read_apollo_jsonl`` decode a line with the same
 reader, so the same ``file:line`` message.
