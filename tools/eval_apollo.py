@@ -30,12 +30,12 @@ if REPO_ROOT not in sys.path:  # `python tools/x.py` puts tools/, not the root, 
 for _variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_variable, '1')
 
-from projects.HSDF_Lane.hsdf_lane_core.evaluation.apollo_files import (  # noqa: E402
-    evaluate_apollo_files)
-from projects.HSDF_Lane.hsdf_lane_core.evaluation.cli_output import (  # noqa: E402
-    format_table, write_metrics_json)
-from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import (  # noqa: E402
-    LaneInputError)
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.apollo_files import \
+    evaluate_apollo_files  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.cli_output import (format_table,  # noqa: E402
+                                                                     write_metrics_json)
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import \
+    LaneInputError  # noqa: E402
 
 RATE_KEYS = ('AP', 'F1', 'recall', 'precision')
 METRE_KEYS = ('x_error_close', 'x_error_far', 'z_error_close', 'z_error_far')

@@ -33,10 +33,10 @@ if REPO_ROOT not in sys.path:  # `python tools/x.py` puts tools/, not the root, 
 for _variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_variable, '1')
 
-from projects.HSDF_Lane.hsdf_lane_core.evaluation.cli_output import (  # noqa: E402
-    format_table, write_metrics_json)
-from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_dir_eval import (  # noqa: E402
-    evaluate_openlane_dirs)
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.cli_output import (format_table,  # noqa: E402
+                                                                     write_metrics_json)
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_dir_eval import \
+    evaluate_openlane_dirs  # noqa: E402
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import (  # noqa: E402
     EVAL_MODES, OFFICIAL_MODE, LaneInputError)
 

@@ -11,8 +11,7 @@ from pathlib import Path
 import pytest
 
 from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
-from projects.HSDF_Lane.hsdf_lane_core.evaluation import (LaneInputError,
-                                                          evaluate_openlane_dirs,
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (LaneInputError, evaluate_openlane_dirs,
                                                           list_json_files, load_gt_frame,
                                                           write_pred_frame)
 

@@ -3,9 +3,11 @@
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane_core.evaluation import (
-    LaneMetricAccumulator, LaneInputError, apollo_average_precision, evaluate_apollo_frame,
-    evaluate_apollo_frame_thresholds, evaluate_frame, summarize_apollo)
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (LaneInputError, LaneMetricAccumulator,
+                                                          apollo_average_precision,
+                                                          evaluate_apollo_frame,
+                                                          evaluate_apollo_frame_thresholds,
+                                                          evaluate_frame, summarize_apollo)
 
 
 def lane(x, y_stop=100.0):

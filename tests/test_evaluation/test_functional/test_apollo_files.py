@@ -12,8 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane_core.evaluation.apollo_files import (
-    ApolloGTLine, evaluate_apollo_files, read_apollo_jsonl)
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.apollo_files import (ApolloGTLine,
+                                                                       evaluate_apollo_files,
+                                                                       read_apollo_jsonl)
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_protocol import LaneInputError
 
 REPO_ROOT = Path(__file__).resolve().parents[3]

@@ -3,8 +3,8 @@
 import numpy as np
 
 from projects.HSDF_Lane.hsdf_lane_core.evaluation import (ERROR_KEYS, FrameBatchResult,
-                                                                LaneMetricAccumulator,
-                                                                OpenLaneFrameResult)
+                                                          LaneMetricAccumulator,
+                                                          OpenLaneFrameResult)
 
 
 def frame(r, p, c, gt, pred, errors):
@@ -35,7 +35,8 @@ def test_merge_in_order_equals_one_pass():
         frame(0, 1, 0, 3, 1, [0.125, 0.5]),
         frame(2, 2, 2, 2, 2, [])
     ]
-    single, first, second = LaneMetricAccumulator(), LaneMetricAccumulator(), LaneMetricAccumulator()
+    single, first = LaneMetricAccumulator(), LaneMetricAccumulator()
+    second = LaneMetricAccumulator()
     for item in frames:
         single.add(item)
     first.add(frames[0])

@@ -7,10 +7,10 @@ is visible at the 98 samples y = 3..100 (samples 101 and 102 lie beyond its last
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane_core.evaluation import (LaneGroups, LaneMetricAccumulator,
-                                                                LaneInputError, evaluate_frame,
-                                                                evaluate_frame_batch,
-                                                                min_cost_lane_assignment)
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (LaneGroups, LaneInputError,
+                                                          LaneMetricAccumulator, evaluate_frame,
+                                                          evaluate_frame_batch,
+                                                          min_cost_lane_assignment)
 
 
 def lane(x, y_start, y_stop, z=0.0, step=1.0):

@@ -18,8 +18,7 @@ import pytest
 
 from projects.HSDF_Lane.hsdf_lane_core.evaluation import evaluate_openlane_dirs
 from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_gt_cache import load_gt_cache
-from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_io import (json_path,
-                                                                      read_frame_list,
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_io import (json_path, read_frame_list,
                                                                       read_gt_groups)
 from projects.HSDF_Lane.hsdf_lane_core.input_errors import LaneInputError
 

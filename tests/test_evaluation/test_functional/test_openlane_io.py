@@ -8,12 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from projects.HSDF_Lane.hsdf_lane_core.evaluation import (LaneInputError,
-                                                                evaluate_openlane_dirs, frame_key,
-                                                                load_gt_frame, load_pred_frame,
-                                                                parse_pred_frame, plan_dir_eval,
-                                                                read_frame_list, write_pred_frame)
 from projects.HSDF_Lane.hsdf_lane_core.camera_frames import ground_to_openlane_lane
+from projects.HSDF_Lane.hsdf_lane_core.evaluation import (LaneInputError, evaluate_openlane_dirs,
+                                                          frame_key, load_gt_frame, load_pred_frame,
+                                                          parse_pred_frame, plan_dir_eval,
+                                                          read_frame_list, write_pred_frame)
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 EXTRINSIC = np.array([[1.0, 0.0, 0.0, 1.5], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 2.0],

@@ -18,10 +18,10 @@ import pytest
 
 from projects.HSDF_Lane.hsdf_lane.evaluation import OpenLaneMetric
 from projects.HSDF_Lane.hsdf_lane_core.evaluation import (evaluate_frame_batch,
-                                                                evaluate_frame_files, json_path,
-                                                                load_gt_frame, load_pred_frame,
-                                                                read_frame_list, read_gt_groups,
-                                                                read_pred_groups)
+                                                          evaluate_frame_files, json_path,
+                                                          load_gt_frame, load_pred_frame,
+                                                          read_frame_list, read_gt_groups,
+                                                          read_pred_groups)
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 FIXTURE_DIR = REPO_ROOT / 'tests' / 'data' / 'openlane_eval'

@@ -6,14 +6,14 @@ import json
 import numpy as np
 import pytest
 import torch
+from mmengine.structures import InstanceData
 
 from projects.HSDF_Lane.hsdf_lane.evaluation import OpenLaneMetric
-from projects.HSDF_Lane.hsdf_lane.evaluation.metrics import openlane_metric
 from projects.HSDF_Lane.hsdf_lane.evaluation.functional import load_pred_frame
+from projects.HSDF_Lane.hsdf_lane.evaluation.metrics import openlane_metric
 from projects.HSDF_Lane.hsdf_lane.registry import METRICS
 from projects.HSDF_Lane.hsdf_lane.structures import LaneDataSample
 from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import ground_to_openlane_lane
-from mmengine.structures import InstanceData
 
 
 def lane(x, y_stop=100.0):

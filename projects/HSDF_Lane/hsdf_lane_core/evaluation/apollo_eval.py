@@ -23,9 +23,9 @@ import numpy as np
 
 from .lane_matching import min_cost_lane_assignment
 from .lane_resampling import resample_lanes_in_y
-from .openlane_protocol import (OPENLANE_PROTOCOL, OpenLaneFrameResult, LaneInputError,
-                                OpenLaneProtocol)
 from .lane_summary import ERROR_KEYS, LaneMetricAccumulator
+from .openlane_protocol import (OPENLANE_PROTOCOL, LaneInputError, OpenLaneFrameResult,
+                                OpenLaneProtocol)
 
 APOLLO_PROB_THRESHOLDS = np.linspace(0.05, 0.95, 19)
 APOLLO_RECALL_SAMPLES = np.linspace(0.05, 0.95, 19)

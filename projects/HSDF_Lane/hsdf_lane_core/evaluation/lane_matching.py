@@ -17,6 +17,7 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+
 def _solve_min_cost_flow(cost: np.ndarray) -> Tuple[np.ndarray, np.ndarray, bool]:
     """The kit's min-cost flow on one (G, P) cost matrix: the assigned GT and prediction
     indices and whether OR-Tools reported an optimal flow."""

@@ -13,11 +13,11 @@ import sys
 from typing import TYPE_CHECKING, Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 from .lane_summary import LaneMetricAccumulator, iter_chunks
+from .openlane_eval import (OFFICIAL_MODE, FrameBatchResult, LaneGroups, LaneInputError,
+                            OpenLaneFrameResult, check_eval_mode, evaluate_frame_batch)
 from .openlane_gt_cache import GTCacheState, load_gt_cache, save_gt_cache
-from .openlane_eval import (OFFICIAL_MODE, FrameBatchResult, LaneGroups, OpenLaneFrameResult,
-                            LaneInputError, check_eval_mode, evaluate_frame_batch)
-from .openlane_io import (check_frame_join, frame_key, json_path, list_json_files,
-                          read_frame_list, read_gt_groups, read_pred_groups)
+from .openlane_io import (check_frame_join, frame_key, json_path, list_json_files, read_frame_list,
+                          read_gt_groups, read_pred_groups)
 
 if TYPE_CHECKING:
     from multiprocessing.pool import Pool

@@ -39,9 +39,8 @@ import numpy as np
 from .lane_matching import assign_lanes_in_frames
 from .lane_resampling import resample_lane_columns
 from .openlane_protocol import (BEVLANEDET_MODE, COUNT_KEYS, EVAL_MODES, OFFICIAL_MODE,
-                                OPENLANE_PROTOCOL, FrameBatchResult, LaneGroups,
-                                OpenLaneFrameResult, LaneInputError, OpenLaneProtocol,
-                                check_eval_mode)
+                                OPENLANE_PROTOCOL, FrameBatchResult, LaneGroups, LaneInputError,
+                                OpenLaneFrameResult, OpenLaneProtocol, check_eval_mode)
 
 __all__ = [
     'BEVLANEDET_MODE', 'EVAL_MODES', 'OFFICIAL_MODE', 'OPENLANE_PROTOCOL', 'FrameBatchResult',

@@ -11,10 +11,9 @@ from mmengine.logging import print_log
 
 from ...registry import METRICS
 from ..functional import (OFFICIAL_MODE, LaneMetricAccumulator, check_eval_mode, evaluate_frame,
-                          frame_key, json_path, load_gt_frame, read_frame_list,
-                          write_pred_frame)
-from .sample_fields import (as_sample_dict, count_unseen_frames, gt_lanes, lane_points,
-                            lane_vector, sample_field, sample_name, skipped_frame_names)
+                          frame_key, json_path, load_gt_frame, read_frame_list, write_pred_frame)
+from .sample_fields import (as_sample_dict, count_unseen_frames, gt_lanes, lane_points, lane_vector,
+                            sample_field, sample_name, skipped_frame_names)
 
 
 @METRICS.register_module()
