@@ -163,8 +163,20 @@ def test_a_bad_token_anywhere_in_a_row_is_an_error_naming_the_field(token, messa
     assert str(error.value) == validated(content, 'c.json')
 
 
+def test_a_short_row_holding_an_array_is_an_error():
+    gt = make_gt([[1, 1, 0]], np.random.default_rng(6), decimals=3)
+    for field, row in (('visibility', gt['lane_lines'][0]['visibility']),
+                       ('xyz', gt['lane_lines'][0]['xyz'][0])):
+        content = json.dumps(gt).replace(json.dumps(row), json.dumps(row[:2] + [row[2:]]))
+        with pytest.raises(LaneDataError, match=rf'"lane_lines\[0\]\.{field}" is not a numeric '
+                           r'array \(rows of different lengths\)'):
+            read_openlane_gt(content.encode(), 'c.json')
+
+
 @pytest.mark.parametrize('edit,message', [
     (lambda s: s[:-40], r'c\.json: malformed JSON \('),
+    (lambda s: s.replace('"xyz":[[4.0', '"xyz":[4.0,1.0,2.0],"x":[[4.0', 1),
+     r'field "lane_lines\[0\]\.xyz" must have shape \(3, n\), got \(3,\)'),
     (lambda s: s.replace('"visibility":[1.0', '"visibility":5,"v":[1.0', 1),
      r'field "lane_lines\[0\]\.visibility" has 1 entries for 100 points'),
     (lambda s: s.replace('"visibility":[1.0', '"visibility":[1.5', 1),

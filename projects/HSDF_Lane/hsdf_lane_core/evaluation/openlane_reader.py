@@ -129,13 +129,18 @@ def _fast_read(data: bytes) -> Optional[OpenLaneGTRecord]:
                 or not isinstance(xyz, simdjson.Array) or len(xyz) != 3
                 or not isinstance(visibility, simdjson.Array)):
             return None
-        rows = [row.as_buffer(of_type='d') for row in xyz]
+        rows = list(xyz)
+        if not all(isinstance(row, simdjson.Array) for row in rows):
+            return None
+        rows = [row.as_buffer(of_type='d') for row in rows]
         visibility_rows.append(np.frombuffer(visibility.as_buffer(of_type='d')))
         if any(row.size != visibility_rows[-1].nbytes for row in rows):
             return None
         categories.append(category)
         xyz_rows.append(rows)
-        arrays += sum(_arrays_in(value) for value in fields.values())
+        # The four rows read and the xyz array; no array inside them is counted.
+        arrays += 5 + sum(_arrays_in(value) for key, value in fields.items()
+                          if key not in ('xyz', 'visibility'))
     if not _all_arrays_seen(data, arrays):  # a row holding an array, or '[' in a string
         return None
     visibility = np.concatenate([np.zeros(0)] + visibility_rows)
@@ -211,8 +216,8 @@ def _fast_pred(data: bytes) -> Optional[LaneGroups]:
         categories.append(category)
         points.append(buffer)
         counts.append(len(xyz))
-        arrays += len(xyz) + sum(_arrays_in(value) for key, value in fields.items()
-                                 if key != 'xyz') + 1
+        arrays += 1 + len(xyz) + sum(_arrays_in(value) for key, value in fields.items()
+                                     if key != 'xyz')
     if not _all_arrays_seen(data, arrays):
         return None
     points = np.frombuffer(bytearray().join(points)).reshape(-1, 3)  # one copy, writeable
