@@ -41,8 +41,6 @@ _PARSER = simdjson.Parser()
 _SHORT_ARRAY = 8
 #: The Python types of JSON numbers in ``as_list`` output (``bool`` is not one of them).
 _NUMBER = (int, float)
-#: What a malformed value makes ``simdjson`` raise (a bad token, a wrong type, a big integer).
-_SIMDJSON_ERRORS = (ValueError, TypeError, RuntimeError, KeyError, IndexError)
 
 
 class OpenLaneGTRecord(NamedTuple):
@@ -105,7 +103,8 @@ def _fast_read(data: bytes) -> Optional[OpenLaneGTRecord]:
     file (the caller then validates it). Raises what ``simdjson`` raises on a malformed value.
 
     Every ``simdjson`` proxy lives in this function's frame only, so that the parser can be
-    reused for the next file once it returns.
+    reused for the next file once it returns (or once the caller has handled what it raised:
+    ``simdjson`` refuses to parse while proxies of the last document exist).
     """
     root = _fields(_PARSER.parse(data))
     if root is None or not isinstance(root.get('file_path'), str):
@@ -185,8 +184,8 @@ def read_openlane_gt(data: bytes, source: str) -> OpenLaneGTRecord:
     """
     try:
         record = _fast_read(data)
-    except _SIMDJSON_ERRORS:
-        record = None
+    except Exception:  # what simdjson raises on a malformed value (bad token, wrong type ...)
+        record = None  # the exception, and the proxies its frames hold, end here
     if record is not None:
         return record
     annotation = validate_openlane_annotation(decode_openlane_json(data, source), source)
@@ -238,5 +237,5 @@ def decode_pred_lanes(data: bytes) -> Optional[LaneGroups]:
     """
     try:
         return _fast_pred(data)
-    except _SIMDJSON_ERRORS:
+    except Exception:  # as in read_openlane_gt
         return None
