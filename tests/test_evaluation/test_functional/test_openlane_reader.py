@@ -332,3 +332,12 @@ def test_mutated_prediction_files_are_clear_errors_or_read_as_json_reads_them(
                                                                 expected.lanes))
             outcomes['valid'] += 1
     assert min(outcomes.values()) > 20, outcomes
+
+
+def test_the_parser_is_reused_after_a_rejected_file():
+    good = _good_gt().encode()
+    with pytest.raises(LaneDataError) as error:  # keeps the traceback alive
+        read_openlane_gt(good.replace(b'[[4.0', b'[["abc"', 1), 'c.json')
+    assert error.value is not None
+    assert openlane_reader._fast_read(good) is not None  # no proxy of the bad file is left
+    assert decode_pred_lanes(json.dumps(_pred()).encode()) is not None
