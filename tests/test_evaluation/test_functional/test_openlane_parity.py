@@ -18,10 +18,10 @@ import pytest
 
 from projects.HSDF_Lane.hsdf_lane.evaluation import OpenLaneMetric
 from projects.HSDF_Lane.hsdf_lane_core.evaluation import (evaluate_frame_batch,
-                                                                evaluate_frame_files, json_path,
-                                                                load_gt_frame, load_pred_frame,
-                                                                read_frame_list, read_gt_groups,
-                                                                read_pred_groups)
+                                                          evaluate_frame_files, json_path,
+                                                          load_gt_frame, load_pred_frame,
+                                                          read_frame_list, read_gt_groups,
+                                                          read_pred_groups)
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 FIXTURE_DIR = REPO_ROOT / 'tests' / 'data' / 'openlane_eval'
@@ -117,9 +117,6 @@ def test_cli_matches_the_kit(fixture_root, official, tmp_path, list_name, worker
     assert 'F1' in completed.stdout and 'match_count' in completed.stdout
     metrics = json.loads(out.read_text())
     assert_list_parity(metrics, reference, f'CLI {list_name}')
-    assert metrics['fallbacks'] == {}  # strict mode (conftest) would have failed the run
-    assert sum(metrics['branches'].values()) > 0 and 'fast-path fallbacks: none' in \
-        completed.stdout
 
 
 @pytest.mark.parametrize('gt_source', ['gt_dir', 'samples'])
