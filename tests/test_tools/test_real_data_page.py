@@ -47,7 +47,7 @@ from lane_fixture_writer import apollo_record, write_apollo_frame  # noqa: E402
 from official_model_fixture import (official_training_checkpoint,  # noqa: E402
                                     rebuild_official_state_dict)
 
-from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane  # noqa
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane  # noqa: E402
 
 PAGE = REPO_ROOT / 'docs' / 'real_data.md'
 DEMO = REPO_ROOT / 'configs' / 'hsdf_lane' / 'hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
@@ -59,6 +59,8 @@ DOWNLOADS = {
     'git clone https://github.com/yuliangguo/3D_Lane_Synthetic_Dataset '
     '$DOWNLOADS/3D_Lane_Synthetic_Dataset',
     'huggingface-cli download boo0828/HSDF-Lane hsdflane.pth --local-dir $DOWNLOADS',
+    'huggingface-cli download boo0828/HSDF-Lane hsdflane_apollo_standard.pth --local-dir '
+    '$DOWNLOADS',
 }
 SMALL_RUN = {
     'train.py': ['train_cfg.max_epochs=1', 'train_dataloader.batch_size=1',
@@ -146,8 +148,9 @@ def make_stand_ins(tmp: Path):
         for subset, chosen in (('train', records[:8]), ('test', records[40:44])):
             with open(splits / split / f'{subset}.json', 'w') as handle:
                 handle.writelines(json.dumps(record) + '\n' for record in chosen)
-    torch.save(official_training_checkpoint(rebuild_official_state_dict('base')),
-               downloads / 'hsdflane.pth')
+    released = official_training_checkpoint(rebuild_official_state_dict('base'))
+    torch.save(released, downloads / 'hsdflane.pth')
+    torch.save(released, downloads / 'hsdflane_apollo_standard.pth')  # the same network
     return openlane, downloads
 
 
@@ -233,7 +236,12 @@ def test_real_data_page_runs_as_written(tmp_path):
         value = float('nan') if cli[key] is None else cli[key]  # the CLI writes NaN as null
         assert value == pytest.approx(scored[f'apollo/{key}'], rel=1e-6, nan_ok=True), key
 
-    # the released checkpoint: converted, tested with the BEV-LaneDet protocol
-    official = metrics[by_text('_official.py', 'tools/test.py')[0]]
+    # the released checkpoints: converted, tested with their official configs (OpenLane with the
+    # BEV-LaneDet protocol, which has no category accuracy; Apollo-Sim on the authors' splits)
+    official = metrics[by_text('openlane-1000_official.py', 'tools/test.py')[0]]
     assert 'openlane/F1' in official and 'openlane/category_accuracy' not in official
-    assert (checkout / 'checkpoints' / 'hsdf-lane_r50_official.pth').is_file()
+    apollo = metrics[by_text('apollo-standard_official.py', 'tools/test.py')[0]]
+    assert 'apollo/F1' in apollo and 'apollo/AP' in apollo
+    assert 'authors_splits' in outputs[by_text('apollo-standard_official.py', 'tools/test.py')[0]]
+    for name in ('hsdf-lane_r50_official.pth', 'hsdf-lane_r50_apollo-standard_official.pth'):
+        assert (checkout / 'checkpoints' / name).is_file()
