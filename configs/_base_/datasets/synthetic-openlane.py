@@ -1,4 +1,4 @@
-# The project's synthetic OpenLane-format dataset (tools/create_synthetic_openlane.py): the same
+# The synthetic OpenLane-format dataset (tools/create_synthetic_openlane.py): the same
 # layout, JSON fields, frames and height maps as OpenLane, so the OpenLane dataset, pipelines and
 # metrics apply unchanged. Generate it with e.g.
 #   python tools/create_synthetic_openlane.py --out-dir data/synthetic_openlane \
