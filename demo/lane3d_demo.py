@@ -21,13 +21,9 @@ import argparse
 import json
 import os
 import os.path as osp
-import sys
 
 import numpy as np
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:  # `python demo/x.py` puts demo/, not the root, on sys.path
-    sys.path.insert(0, REPO_ROOT)
 
 
 def parse_args(argv=None) -> argparse.Namespace:

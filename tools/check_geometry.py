@@ -16,15 +16,11 @@ from __future__ import annotations
 
 import argparse
 import math
-import os.path as osp
-import sys
 import time
 from typing import TYPE_CHECKING
 
-if osp.dirname(osp.abspath(__file__)) not in sys.path:
-    sys.path.insert(0, osp.dirname(osp.abspath(__file__)))
 
-from lane_tool_common import add_config_args, parse_cfg_options  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_config_args, parse_cfg_options
 
 if TYPE_CHECKING:
     import torch

@@ -21,8 +21,6 @@ import os.path as osp
 import sys
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:  # `python tools/x.py` puts tools/, not the root, on sys.path
-    sys.path.insert(0, REPO_ROOT)
 
 # One BLAS thread and glibc heap settings, before NumPy is imported (see the function).
 from projects.HSDF_Lane.hsdf_lane_core.cli_process import (  # noqa: E402

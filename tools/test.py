@@ -10,7 +10,8 @@ Examples:
 """
 import argparse
 
-from lane_tool_common import add_common_args, load_config, set_format_only
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import (add_common_args, load_config,
+                                                          set_format_only)
 
 
 def parse_args() -> argparse.Namespace:

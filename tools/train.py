@@ -7,7 +7,7 @@ Examples:
 """
 import argparse
 
-from lane_tool_common import add_common_args, load_config, resume_checkpoint
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_common_args, load_config
 
 
 def parse_args() -> argparse.Namespace:
@@ -31,8 +31,11 @@ def parse_args() -> argparse.Namespace:
 def main() -> None:
     args = parse_args()
     cfg = load_config(args)
+    # mmengine and the plugin load after the arguments are read, so --help answers at once
     from mmengine.registry import RUNNERS
     from mmengine.runner import Runner
+
+    from projects.HSDF_Lane.hsdf_lane.engine.checkpoint_files import resume_checkpoint
     if args.amp:
         import torch
         if not torch.cuda.is_available():

@@ -4,16 +4,18 @@ on the model grid), the table, and a run of a random demo model on a tiny genera
 its style-shifted split."""
 import json
 import math
-import sys
+import runpy
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
+from projects.HSDF_Lane.hsdf_lane_core import tool_config as common
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO_ROOT / 'tools'))
-sys.path.insert(0, str(REPO_ROOT / 'tools' / 'analysis_tools'))
-import height_error_by_range as tool  # noqa: E402
-import lane_tool_common as common  # noqa: E402
+tool = SimpleNamespace(**runpy.run_path(
+    str(REPO_ROOT / 'tools' / 'analysis_tools' / 'height_error_by_range.py'),
+    run_name='height_error_by_range'))
 
 DEMO = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 BINS = ('3-20', '20-40', '40-60', '60-80', '80-103')

@@ -20,17 +20,10 @@ at once.
 from __future__ import annotations
 
 import argparse
-import os.path as osp
-import sys
 from typing import TYPE_CHECKING, Dict
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools'),
-              osp.join(REPO_ROOT, 'tools', 'benchmarks')):
-    if _path not in sys.path:
-        sys.path.insert(0, _path)
 
-from lane_tool_common import add_config_args, parse_cfg_options  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_config_args, parse_cfg_options
 
 if TYPE_CHECKING:
     import torch

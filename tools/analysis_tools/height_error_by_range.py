@@ -17,13 +17,10 @@ import argparse
 import json
 import math
 import os.path as osp
-import sys
 
-TOOLS_DIR = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if TOOLS_DIR not in sys.path:  # lane_tool_common and run_demo live in tools/
-    sys.path.insert(0, TOOLS_DIR)
 
-from lane_tool_common import add_common_args, load_config  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import (add_common_args, load_config,
+                                                          point_test_at_split)
 
 DEFAULT_BINS = (3.0, 20.0, 40.0, 60.0, 80.0, 103.0)
 PREFIX = 'height_map'
@@ -113,7 +110,6 @@ def configure(cfg, args: argparse.Namespace) -> str:
     cfg.load_from = args.checkpoint
     split = 'test_dataloader'
     if args.split_list:
-        from run_demo import point_test_at_split
         data_root = cfg.val_dataloader.dataset.get('data_root') or cfg.get('data_root', '')
         split = split_from_list(args.split_list, data_root)
         point_test_at_split(cfg, split)

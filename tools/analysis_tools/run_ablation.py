@@ -27,16 +27,12 @@ import json
 import os
 import os.path as osp
 import re
-import sys
 import time
 from typing import TYPE_CHECKING, Callable, Dict, List, Optional, Tuple
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools')):
-    if _path not in sys.path:
-        sys.path.insert(0, _path)
 
-from lane_tool_common import parse_cfg_options  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import parse_cfg_options  # noqa: E402
 
 if TYPE_CHECKING:  # mmengine is imported where it is used, so --help answers at once
     from mmengine.config import Config

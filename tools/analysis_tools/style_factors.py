@@ -24,13 +24,8 @@ import argparse
 import copy
 import json
 import os.path as osp
-import sys
 
-TOOLS_DIR = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if TOOLS_DIR not in sys.path:  # lane_tool_common and run_demo live in tools/
-    sys.path.insert(0, TOOLS_DIR)
-
-from lane_tool_common import add_common_args, load_config  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_common_args, load_config
 
 #: the rows beside one per factor group: the validation split itself, the image size alone,
 #: the whole shifted style
@@ -123,7 +118,7 @@ def ensure_split(data_root: str, name: str, overrides: dict, args: argparse.Name
 def evaluate_split(args: argparse.Namespace, split: str) -> dict:
     """The main job's summary figures of the checkpoint on ``split``, plus per-range slopes."""
     from mmengine.runner import Runner
-    from run_demo import point_test_at_split, split_summary
+    from projects.HSDF_Lane.hsdf_lane.apis.cpu_demo import point_test_at_split, split_summary
     cfg = load_config(args)
     cfg.load_from = args.checkpoint
     if split == VALIDATION:

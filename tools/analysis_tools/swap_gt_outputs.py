@@ -27,15 +27,9 @@ The Runner's log goes to ``--work-dir`` (default: a temporary folder, removed at
 import argparse
 import copy
 import json
-import os.path as osp
-import sys
 import tempfile
 from typing import Dict, List, Optional
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools')):
-    if _path not in sys.path:
-        sys.path.insert(0, _path)
 
 VARIANTS = ('pred', 'gt_embedding', 'gt_seg', 'gt_height', 'gt_seg_embedding', 'gt_all')
 REPORTED = ('F1', 'recall', 'precision', 'x_error_close', 'x_error_far', 'z_error_close',
@@ -151,7 +145,7 @@ def swap_gt_outputs(cfg,
 
 def main() -> None:
     args = parse_args()
-    from lane_tool_common import load_config
+    from projects.HSDF_Lane.hsdf_lane_core.tool_config import load_config
     work_dir = args.work_dir
     cfg = load_config(argparse.Namespace(config=args.config, launcher='none', local_rank=0,
                                          cfg_options=args.cfg_options, work_dir=work_dir,

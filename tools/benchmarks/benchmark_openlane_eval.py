@@ -46,7 +46,6 @@ import time
 from typing import NamedTuple, Sequence, Tuple
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-sys.path.insert(0, REPO_ROOT)
 
 from openlane_eval_set import write_set  # noqa: E402  (tools/benchmarks/, the set)
 

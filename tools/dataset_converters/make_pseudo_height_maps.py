@@ -40,15 +40,12 @@ from __future__ import annotations
 import argparse
 import os
 import os.path as osp
-import sys
 from functools import partial
 from typing import TYPE_CHECKING, Dict, List, Optional
 
 import numpy as np
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
 
 if TYPE_CHECKING:
     from projects.HSDF_Lane.hsdf_lane.structures.bev_grid import BEVGrid

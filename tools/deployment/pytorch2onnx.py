@@ -39,7 +39,7 @@ for _path in (HERE, osp.join(osp.dirname(osp.dirname(HERE)), 'tools')):
     if _path not in sys.path:
         sys.path.insert(0, _path)
 
-from lane_tool_common import add_config_args, parse_cfg_options  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_config_args, parse_cfg_options  # noqa: E402
 
 
 def parse_args() -> argparse.Namespace:

@@ -9,20 +9,15 @@ Usage:
     python tools/misc/browse_dataset.py CONFIG --output-dir DIR [--split train|val|test]
         [--num-frames N] [--interval K] [--data-root DIR] [--cfg-options ...]
 
-The config is loaded as tools/train.py loads it (``tools/lane_tool_common.py:load_config``), so
-``--data-root`` points every loader at another copy of the data.
+The config is loaded as tools/train.py loads it (``hsdf_lane_core/tool_config.py:load_config``),
+so ``--data-root`` points every loader at another copy of the data.
 """
 import argparse
 import os
 import os.path as osp
-import sys
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools')):
-    if _path not in sys.path:
-        sys.path.insert(0, _path)
 
-from lane_tool_common import add_config_args, load_config  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_config_args, load_config
 
 
 def parse_args(argv=None) -> argparse.Namespace:

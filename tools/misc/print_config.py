@@ -1,8 +1,8 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """Print the whole config (after ``_base_`` inheritance, ``--cfg-options`` and ``--data-root``).
 
-The config is loaded as tools/train.py loads it (``tools/lane_tool_common.py:load_config``): the
-overrides, then the data root in every loader and metric, a changed ``train_cfg.max_epochs``
+The config is loaded as tools/train.py loads it (``hsdf_lane_core/tool_config.py:load_config``):
+the overrides, then the data root in every loader and metric, a changed ``train_cfg.max_epochs``
 carried into the epoch-based schedulers and ``persistent_workers=False`` where
 ``num_workers=0``; no launcher and no work dir are added.
 
@@ -12,14 +12,9 @@ Usage:
 """
 import argparse
 import os.path as osp
-import sys
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-for _path in (REPO_ROOT, osp.join(REPO_ROOT, 'tools')):
-    if _path not in sys.path:
-        sys.path.insert(0, _path)
 
-from lane_tool_common import add_config_args, load_config  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_config_args, load_config
 
 
 def parse_args(argv=None) -> argparse.Namespace:

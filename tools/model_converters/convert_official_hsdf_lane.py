@@ -23,8 +23,6 @@ import sys
 import time
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
 
 SWITCHES_FILE = 'configs/_base_/models/hsdf-lane_official-switches.py'
 

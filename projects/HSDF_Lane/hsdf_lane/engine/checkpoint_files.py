@@ -177,3 +177,16 @@ def check_resume_checkpoint(path: str) -> str:
     if problem is not None:
         raise RuntimeError(f'--resume: {problem}')
     return path
+
+
+def resume_checkpoint(resume: str, work_dir: str) -> Optional[str]:
+    """The checkpoint for ``--resume`` (``'auto'``: the newest readable one of ``work_dir``).
+
+    A corrupt or truncated checkpoint is named; ``'auto'`` then falls back to the previous
+    readable one (:func:`find_resumable_checkpoint`), an explicit path stops with the error
+    (:func:`check_resume_checkpoint`). Returns None when ``'auto'`` finds no checkpoint
+    (training starts from scratch).
+    """
+    if resume == 'auto':
+        return find_resumable_checkpoint(work_dir)
+    return check_resume_checkpoint(resume)

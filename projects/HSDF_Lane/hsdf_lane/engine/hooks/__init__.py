@@ -4,8 +4,9 @@ from .lane_checkpoint_hook import LaneCheckpointHook
 from .lane_visualization_hook import LaneVisualizationHook
 from .numeric_guard_hook import LaneNumericGuardHook
 from .skipped_frames_hook import LaneSkippedFramesHook
+from .time_budget_hook import TimeBudgetHook
 
 __all__ = [
     'LaneCheckpointHook', 'LaneEpochSeedHook', 'LaneNumericGuardHook', 'LaneSkippedFramesHook',
-    'LaneVisualizationHook'
+    'LaneVisualizationHook', 'TimeBudgetHook'
 ]

@@ -9,7 +9,7 @@ from mmengine.fileio import get
 from mmengine.hooks import Hook
 from mmengine.logging import print_log
 from mmengine.model import is_model_wrapper
-from mmengine.runner import BaseLoop
+from mmengine.runner import BaseLoop, IterBasedTrainLoop
 from mmengine.visualization import Visualizer
 
 from ...evaluation.functional import frame_key
@@ -95,7 +95,7 @@ class LaneVisualizationHook(Hook):
         loop = runner._train_loop
         if not isinstance(loop, BaseLoop):  # not training: validation of a finished model
             return True
-        if hasattr(loop, 'max_epochs'):
+        if hasattr(loop, 'max_epochs') and not isinstance(loop, IterBasedTrainLoop):
             return runner.epoch >= loop.max_epochs
         return runner.iter >= loop.max_iters
 

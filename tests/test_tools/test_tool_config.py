@@ -1,14 +1,13 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""tools/lane_tool_common.py: --data-root, the schedule that follows max_epochs, num_workers=0,
+"""hsdf_lane_core/tool_config.py: --data-root, the schedule that follows max_epochs, num_workers=0,
 --format-only, and the config of the tools that take only --cfg-options / --data-root
 (``--help`` of every tool: test_tool_help.py)."""
 import argparse
-import sys
 from pathlib import Path
 
+from projects.HSDF_Lane.hsdf_lane_core import tool_config as common
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO_ROOT / 'tools'))
-import lane_tool_common as common  # noqa: E402
 
 DEMO = str(REPO_ROOT / 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py')
 PAPER = str(REPO_ROOT / 'configs/hsdf_lane/hsdf-lane_r50_8xb4-24e_openlane-1000.py')

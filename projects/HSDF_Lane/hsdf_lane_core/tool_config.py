@@ -1,19 +1,16 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Argument and config handling shared by the tools (tools/train.py, tools/test.py,
-tools/misc/*, the analysis and deployment tools).
+"""Argument and config handling shared by the command-line tools (tools/train.py, tools/test.py,
+tools/misc/*, the analysis and deployment tools, tools/run_demo.py).
 
-Nothing heavy is imported at module level, so ``--help`` answers before torch, mmengine and
-mmdet3d load; :func:`load_config` and :func:`parse_cfg_options` import mmengine.
+Only the standard library is imported here, so a tool can import this module at its top and
+still answer ``--help`` before torch, mmengine and mmdet3d load; the functions that read or
+change a config import mmengine when they are called (a config is an ``mmengine.Config``).
 """
 import argparse
+import copy
 import logging
 import os
 import os.path as osp
-import sys
-
-REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:  # `python tools/x.py` puts tools/, not the root, on sys.path
-    sys.path.insert(0, REPO_ROOT)
 
 LOADERS = ('train_dataloader', 'val_dataloader', 'test_dataloader')
 EVALUATORS = ('val_evaluator', 'test_evaluator')
@@ -177,15 +174,19 @@ def set_format_only(cfg, out_dir: str) -> None:
     cfg.test_evaluator = kept
 
 
-def resume_checkpoint(resume: str, work_dir: str):
-    """The checkpoint for ``--resume`` (``'auto'``: the newest readable one of the work dir).
-
-    A corrupt or truncated checkpoint is named; ``'auto'`` then falls back to the previous
-    readable one, an explicit path stops with the error (docs/robustness.md). Returns None
-    when ``'auto'`` finds no checkpoint (training starts from scratch).
-    """
-    from projects.HSDF_Lane.hsdf_lane.engine.checkpoint_files import (
-        check_resume_checkpoint, find_resumable_checkpoint)
-    if resume == 'auto':
-        return find_resumable_checkpoint(work_dir)
-    return check_resume_checkpoint(resume)
+def point_test_at_split(cfg, split: str) -> None:
+    """Make the test loop evaluate ``split``: the validation loader reading the split's frame
+    list (``lane3d_1000/test/<split>.txt``, no info file) and the validation metrics with the
+    split's scenario lists (the GT comes with the samples)."""
+    loader = copy.deepcopy(cfg.val_dataloader)
+    loader.dataset['scenario_list'] = f'lane3d_1000/test/{split}.txt'
+    loader.dataset['ann_file'] = ''  # an info file of the validation split lacks its frames
+    cfg.test_dataloader = loader
+    evaluators = copy.deepcopy(cfg.val_evaluator)
+    for metric in evaluators if isinstance(evaluators, list) else [evaluators]:
+        lists = metric.get('scenario_lists')
+        if lists:
+            metric['scenario_lists'] = {
+                name: f'lane3d_1000/test/{split}/{osp.basename(path)}'
+                for name, path in lists.items()}
+    cfg.test_evaluator = evaluators

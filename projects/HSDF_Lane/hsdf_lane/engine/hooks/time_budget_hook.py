@@ -1,0 +1,138 @@
+# Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
+"""``TimeBudgetHook``: train until a wall-clock deadline, the learning rate annealed over it."""
+import math
+import time
+from typing import List, Optional
+
+from mmengine.hooks import Hook
+from mmengine.runner import IterBasedTrainLoop
+
+from ...registry import HOOKS
+
+
+@HOOKS.register_module()
+class TimeBudgetHook(Hook):
+    """Size an ``IterBasedTrainLoop`` to a wall-clock deadline while it runs.
+
+    Before every iteration the hook re-plans the total number of iterations from what is left
+    until ``end_time`` and the measured costs: the mean seconds per iteration over the last
+    ``window`` iterations (data loading included, validations excluded) and the seconds of the
+    latest validation pass. It keeps free ``reserve_factor`` validations for after training
+    (the final validation counts as 1; evaluations the caller runs after ``Runner.train()``
+    add to it) and ``margin`` seconds, subtracts the in-loop validations still to come every
+    ``val_interval`` iterations, and writes the plan into the loop's ``max_iters``. Once the
+    next iteration would end after that point, it is the last one: the loop validates and the
+    checkpoint hook saves (``save_last``) as after any planned last iteration. Until the first
+    validation has run its cost is estimated as the frames of the validation set at the
+    training cost per frame (a pass costs less, so the estimate errs towards stopping early).
+
+    The learning rate of every parameter group is ``base * warmup * cosine``: a linear
+    warm-up from ``warmup_start_factor`` over ``min(warmup_iters, max_warmup_fraction *
+    total)`` iterations, and ``0.5 * (1 + cos(pi * iter / total))`` over the planned total, so
+    it reaches 0 at the last iteration whatever the machine's speed. The config's
+    ``param_scheduler`` must be off (``None``): this hook is the schedule.
+
+    Args:
+        end_time (float): ``time.time()`` by which everything after training must be done.
+        reserve_factor (float): validation passes kept for after training (>= 1).
+        margin (float): seconds kept free besides. Defaults to 0.
+        warmup_iters (int): warm-up length before the cap. Defaults to 0 (none).
+        warmup_start_factor (float): learning-rate factor of the first iteration.
+        max_warmup_fraction (float): the warm-up is at most this fraction of the total.
+        window (int): iterations of the moving mean of the iteration time. Defaults to 50.
+    """
+
+    priority = 'HIGH'
+
+    def __init__(self,
+                 end_time: float,
+                 reserve_factor: float = 1.0,
+                 margin: float = 0.0,
+                 warmup_iters: int = 0,
+                 warmup_start_factor: float = 1e-2,
+                 max_warmup_fraction: float = 0.1,
+                 window: int = 50) -> None:
+        if reserve_factor < 1 or margin < 0 or warmup_iters < 0 or window < 1:
+            raise ValueError(f'TimeBudgetHook: reserve_factor must be >= 1, margin and '
+                             f'warmup_iters >= 0, window >= 1; got {reserve_factor}, {margin}, '
+                             f'{warmup_iters}, {window}')
+        self.end_time, self.reserve_factor, self.margin = end_time, reserve_factor, margin
+        self.warmup_iters, self.warmup_start_factor = warmup_iters, warmup_start_factor
+        self.max_warmup_fraction, self.window = max_warmup_fraction, window
+        self.iter_seconds: List[float] = []
+        self.val_seconds: Optional[float] = None
+        self.planned_iters: Optional[int] = None
+        self._base_lrs: List[float] = []
+        self._stamp: Optional[float] = None
+        self._val_start = 0.0
+        self._val_time = 0.0  # validation seconds since the last stamp
+
+    def before_train(self, runner) -> None:
+        if not isinstance(runner.train_loop, IterBasedTrainLoop):
+            raise TypeError('TimeBudgetHook needs train_cfg of type IterBasedTrainLoop')
+        if runner.param_schedulers:
+            raise ValueError('TimeBudgetHook sets the learning rate: set param_scheduler=None')
+        self._base_lrs = [group['lr'] for group in runner.optim_wrapper.param_groups]
+
+    def before_train_iter(self, runner, batch_idx: int, data_batch=None) -> None:
+        now = time.time()
+        if self._stamp is not None:  # the previous iteration with its data, without validations
+            self.iter_seconds.append(now - self._stamp - self._val_time)
+        self._stamp, self._val_time = now, 0.0
+        if len(self.iter_seconds) >= 2:  # the first one includes the loaders' start
+            self.planned_iters = self.plan(runner, now)
+            runner.train_loop._max_iters = self.planned_iters
+        self._set_lr(runner, runner.iter)
+
+    def before_val_epoch(self, runner) -> None:
+        self._val_start = time.time()
+
+    def after_val_epoch(self, runner, metrics=None) -> None:
+        self.val_seconds = time.time() - self._val_start
+        self._val_time += self.val_seconds
+
+    @property
+    def seconds_per_iter(self) -> Optional[float]:
+        """Mean of the last ``window`` iteration times (None before the second iteration)."""
+        recent = self.iter_seconds[1:][-self.window:]
+        return sum(recent) / len(recent) if recent else None
+
+    def validation_estimate(self, runner) -> float:
+        """Seconds of one validation pass: the latest measured, else the training cost of as
+        many frames as the validation set has."""
+        if self.val_seconds is not None:
+            return self.val_seconds
+        frames = len(runner.val_loop.dataloader.dataset)
+        return frames * self.seconds_per_iter / runner.train_dataloader.batch_size
+
+    def plan(self, runner, now: float) -> int:
+        """The total iterations that end training ``reserve`` seconds before ``end_time``."""
+        seconds, val = self.seconds_per_iter, self.validation_estimate(runner)
+        left = self.end_time - now - self.reserve_factor * val - self.margin
+        interval, done = runner.train_loop.val_interval, runner.iter
+
+        def cost(more: int) -> float:  # the iterations and the validations between them
+            return more * seconds + val * max(0, (done + more - 1) // interval -
+                                              done // interval)
+
+        low, high = 0, max(0, int(left / seconds))  # the most iterations whose cost fits
+        while low < high:
+            middle = (low + high + 1) // 2
+            low, high = (middle, high) if cost(middle) <= left else (low, middle - 1)
+        return done + max(1, low)  # the coming iteration always runs
+
+    def _set_lr(self, runner, index: int) -> None:
+        total = self.planned_iters or runner.train_loop.max_iters
+        warmup = min(self.warmup_iters, max(1, int(self.max_warmup_fraction * total)))
+        factor = 0.5 * (1.0 + math.cos(math.pi * min(index / total, 1.0)))
+        if warmup and index < warmup:
+            start = self.warmup_start_factor
+            factor *= start + (1.0 - start) * index / warmup
+        for group, base in zip(runner.optim_wrapper.param_groups, self._base_lrs):
+            group['lr'] = base * factor
+
+    @property
+    def warmup_length(self) -> int:
+        """Warm-up iterations of the final plan."""
+        total = self.planned_iters or 1
+        return min(self.warmup_iters, max(1, int(self.max_warmup_fraction * total)))
