@@ -1,11 +1,13 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""tools/misc (print_config, browse_dataset), tools/analysis_tools (analyze_logs, get_flops,
-benchmark) and tools/test.py --show-dir."""
+"""tools/misc (print_config, browse_dataset), tools/analysis_tools (analyze_logs, get_flops),
+tools/benchmarks/benchmark_model.py --config and tools/test.py --show-dir."""
 import json
 import os
+import runpy
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -13,18 +15,27 @@ import pytest
 import torch
 from mmengine.registry import init_default_scope
 
+from projects.HSDF_Lane.hsdf_lane.registry import MODELS
+from projects.HSDF_Lane.hsdf_lane.testing import get_model_cfg
+from projects.HSDF_Lane.hsdf_lane.utils.model_profiling import (latency_summary,
+                                                                parameter_counts)
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
-for _sub in ('tests/test_apis', 'tools/misc', 'tools/analysis_tools', 'tools/benchmarks'):
-    sys.path.insert(0, str(REPO_ROOT / _sub))
-import analyze_logs  # noqa: E402
-import benchmark  # noqa: E402
-import browse_dataset  # noqa: E402
-import get_flops  # noqa: E402
-import print_config  # noqa: E402
+sys.path.insert(0, str(REPO_ROOT / 'tests' / 'test_apis'))
 from lane_api_fixtures import synthetic_frame, write_tiny_config  # noqa: E402
 
-from projects.HSDF_Lane.hsdf_lane.registry import MODELS  # noqa: E402
-from projects.HSDF_Lane.hsdf_lane.testing import get_model_cfg  # noqa: E402
+
+def _tool(path):
+    """The functions of a command-line tool (its ``__main__`` block not run)."""
+    return SimpleNamespace(**runpy.run_path(str(REPO_ROOT / 'tools' / path),
+                                            run_name=Path(path).stem))
+
+
+analyze_logs = _tool('analysis_tools/analyze_logs.py')
+benchmark_model = _tool('benchmarks/benchmark_model.py')
+browse_dataset = _tool('misc/browse_dataset.py')
+get_flops = _tool('analysis_tools/get_flops.py')
+print_config = _tool('misc/print_config.py')
 
 init_default_scope('mmdet3d')
 DEMO_CONFIG = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
@@ -80,7 +91,7 @@ def test_analyze_logs(tmp_path):
 def test_thop_style_parameters_match_the_papers_table(model_base, expected):
     """thop.profile counts of the official models (28.35 M / 31.25 M in the paper's table)."""
     model = MODELS.build(get_model_cfg(model_base, official=True))
-    counts = get_flops.parameter_counts(model)
+    counts = parameter_counts(model)
     assert counts['thop'] == expected
     aux = sum(p.numel() for p in model.aux_head_2d.parameters())
     assert counts['inference'] == counts['total'] - aux
@@ -94,22 +105,31 @@ def test_get_flops_any_config(tiny_config):
     assert result['params']['total'] > result['params']['inference']
 
 
-def test_benchmark(tiny_config, tmp_path):
+def test_benchmark_model_of_a_config(tiny_config, tmp_path, capsys):
+    """"network" is the same predict runs less their post-processing, on the path timed."""
     out = tmp_path / 'bench.json'
-    result = benchmark.main([tiny_config, '--device', 'cpu', '--warmup', '0', '--iters', '3',
-                             '--out', str(out)])
-    for name in ('network', 'predict'):
-        lat = result[name]
-        assert lat['p50_ms'] <= lat['p90_ms'] <= lat['p99_ms']
-        assert lat['fps'] == pytest.approx(1e3 / lat['mean_ms'])
-    assert result['macs_inference'] == get_flops.main([tiny_config])['macs']
-    assert json.loads(out.read_text())['iters'] == 3
-    with pytest.raises(SystemExit, match='fp16'):
-        benchmark.main([tiny_config, '--device', 'cpu', '--fp16'])
+    results = benchmark_model.main(['--config', tiny_config, '--paths', 'before', 'exact',
+                                    '--warmup', '0', '--repeats', '3', '--threads', '1',
+                                    '--out', str(out)])
+    result = results[tiny_config]
+    for row in result['paths'].values():
+        predict, network = row['latency'], row['network']
+        for key in ('mean_ms', 'p50_ms', 'p90_ms', 'p99_ms'):
+            assert 0 < network[key] < predict[key]
+        assert predict['p50_ms'] <= predict['p90_ms'] <= predict['p99_ms']
+        assert predict['fps'] == pytest.approx(1e3 / predict['mean_ms'])
+        assert row['stages']['post-processing'] > 0
+    assert result['paths']['exact']['height_diff_before'] < 1e-3
+    assert result['macs_training_graph'] == get_flops.main([tiny_config])['macs']
+    assert result['params']['total'] > result['params']['inference']
+    assert json.loads(out.read_text())[tiny_config]['input_size'] == result['input_size']
+    printed = capsys.readouterr().out
+    assert 'exact path, network (no post-processing)' in printed
+    assert 'exact / before, same process' in printed
 
 
 def test_latency_summary_by_hand():
-    summary = benchmark.latency_summary([0.1, 0.2, 0.3, 0.4])
+    summary = latency_summary([0.1, 0.2, 0.3, 0.4])
     assert summary['fps'] == pytest.approx(4.0)
     assert summary['mean_ms'] == pytest.approx(250.0)
     assert summary['p50_ms'] == pytest.approx(250.0)

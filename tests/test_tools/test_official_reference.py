@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""``tools/benchmarks/official_reference.py``: the official model built from a checkout.
+"""``hsdf_lane/utils/official_reference.py``: the official model built from a checkout.
 
 No official code is stored here: a stand-in checkout written by the test uses the two imports
 the official model needs (``MultiScaleDeformableAttention``, ``torchvision``) the way it does.
@@ -16,9 +16,9 @@ import pytest
 import torch
 from torch import nn
 
+from projects.HSDF_Lane.hsdf_lane.utils import official_reference
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO_ROOT / 'tools' / 'benchmarks'))
-import official_reference  # noqa: E402
 
 FAKE_MODEL = '''
 import torch

@@ -3,7 +3,6 @@
 (the training graph by default, the exact inference path on request) runs in onnxruntime with
 every output within 1e-4 of its largest magnitude, and the NumPy post-processing of the ONNX outputs gives the lanes of
 ``HSDFLane.predict``."""
-import importlib.util
 import os
 import subprocess
 import sys
@@ -16,6 +15,7 @@ from mmengine.config import Config
 from mmengine.registry import init_default_scope
 from mmengine.runner import save_checkpoint
 
+from projects.HSDF_Lane.hsdf_lane.apis import onnx_export
 from projects.HSDF_Lane.hsdf_lane.registry import MODELS
 from projects.HSDF_Lane.hsdf_lane.structures import LaneDataSample
 
@@ -25,15 +25,6 @@ onnx = pytest.importorskip('onnx', reason='onnx is not installed (requirements/d
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG = REPO_ROOT / 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
-
-
-def _load_tool():
-    """tools/deployment/onnx_export.py, the module behind the pytorch2onnx.py command line."""
-    path = REPO_ROOT / 'tools/deployment/onnx_export.py'
-    spec = importlib.util.spec_from_file_location('onnx_export', path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope='module')
@@ -85,7 +76,7 @@ def test_graph_has_grid_sample_at_opset_17(exported):
 def test_onnx_lanes_match_predict_on_another_camera(exported):
     """A camera and image other than the export's: same maps (<= 1e-4) and same lanes."""
     cfg, checkpoint, out, _ = exported
-    tool = _load_tool()
+    tool = onnx_export  # the module behind the pytorch2onnx.py command line
     model, _ = tool.build_model(str(CONFIG), str(checkpoint))
     images, intrinsic, ground2cam = tool.example_inputs(model, batch_size=1, seed=7)
     ground2cam[:, 1, 3] += 0.3  # camera 0.3 m higher: a different projection
@@ -112,7 +103,7 @@ def test_onnx_lanes_match_predict_on_another_camera(exported):
 
 
 def test_bad_opset_is_refused():
-    tool = _load_tool()
+    tool = onnx_export  # the module behind the pytorch2onnx.py command line
     with pytest.raises(ValueError, match='opset'):
         tool.export_onnx(None, 'unused.onnx', opset=15)
 
@@ -120,7 +111,7 @@ def test_bad_opset_is_refused():
 def test_both_inference_paths_export_with_parity(tmp_path):
     """The training graph (the CLI's default) and the exact path both export; onnxruntime
     reproduces each (<= 1e-4 of each output's max) on a camera other than the export's."""
-    tool = _load_tool()
+    tool = onnx_export  # the module behind the pytorch2onnx.py command line
     torch.manual_seed(0)
     cfg = Config.fromfile(str(CONFIG))
     init_default_scope('mmdet3d')

@@ -15,7 +15,7 @@ docs/deployment.md has both measured). The camera geometry is computed in the gr
 The dense vertical sampler and both deformable attentions run their PyTorch paths (the CUDA
 kernel is never traced), which export as ONNX ``GridSample`` (opset >= 16). The clustering and
 the lifting to 3D lanes stay outside the graph: they are data-dependent NumPy code, run by
-``OnnxLaneDetector`` (``tools/deployment/onnx_export.py``, the module that holds the export and
+``OnnxLaneDetector`` (``hsdf_lane/apis/onnx_export.py``, the module that holds the export and
 the check; this file is its command line and imports torch only after parsing the arguments)
 with the config's ``LanePostProcessor``.
 
@@ -30,16 +30,9 @@ camera, prints every output's largest difference relative to that output's large
 prints the median latency of both.
 """
 import argparse
-import os.path as osp
-import sys
 import time
 
-HERE = osp.dirname(osp.abspath(__file__))
-for _path in (HERE, osp.join(osp.dirname(osp.dirname(HERE)), 'tools')):
-    if _path not in sys.path:
-        sys.path.insert(0, _path)
-
-from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_config_args, parse_cfg_options  # noqa: E402
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_config_args, parse_cfg_options
 
 
 def parse_args() -> argparse.Namespace:
@@ -66,7 +59,9 @@ def parse_args() -> argparse.Namespace:
 def main() -> None:
     args = parse_args()
     import torch
-    from onnx_export import RELATIVE_TOLERANCE, build_model, export_onnx, verify
+
+    from projects.HSDF_Lane.hsdf_lane.apis.onnx_export import (RELATIVE_TOLERANCE, build_model,
+                                                              export_onnx, verify)
     if args.threads:
         torch.set_num_threads(args.threads)
     model, cfg = build_model(args.config, args.checkpoint, parse_cfg_options(args.cfg_options))

@@ -1,8 +1,7 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""The ONNX export of HSDF-Lane and its onnxruntime check (the library of pytorch2onnx.py).
+"""The ONNX export of HSDF-Lane and its onnxruntime check (docs/deployment.md).
 
-``tools/deployment/pytorch2onnx.py`` is the command line; this module holds what it runs, so
-that the command line answers ``--help`` without importing torch (docs/deployment.md):
+``tools/deployment/pytorch2onnx.py`` is the command line; this module holds what it runs:
 
 * :class:`LaneOnnxWrapper`: the network of ``HSDFLane.predict`` as a function of tensors
   only, the training graph ``HSDFLane._forward`` by default or the exact inference path

@@ -1,8 +1,8 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """The official HSDF-Lane model, built from a user's checkout, for timing beside ours.
 
-``tools/benchmarks/benchmark_model.py --official-source DIR`` times the official research
-model (github.com/JiyongBoo/HSDF-Lane) in the same process as our inference paths. Nothing of
+``tools/benchmarks/benchmark_model.py --official-source DIR`` (through
+:func:`.model_profiling.profile_model`) times the official research model (github.com/JiyongBoo/HSDF-Lane) in the same process as our inference paths. Nothing of
 the official code is part of this repository: the user clones it and passes the folder; this
 module imports ``models.model.hsdflane`` / ``models.model.hsdflane_fpn`` from there unmodified
 and supplies, only where the import would fail on a CPU machine:
@@ -22,17 +22,14 @@ and ``tools/hsdflane_fpn_config.py`` (600 x 800 input, 200 x 48 BEV at 0.5 m, 1.
 tau 0.3, +-5 deg wedge; FPN: 4 encoder layers, 4 points) with ``train=False`` (the 2D head is not
 run), and called as the official evaluation does: ``model(image, intrinsic, road2cam)``.
 """
-from __future__ import annotations
-
 import importlib
 import os.path as osp
 import sys
 import types
-from typing import TYPE_CHECKING, Dict, Optional, Tuple
+from typing import Dict, Optional, Tuple
 
-if TYPE_CHECKING:
-    import torch
-    from torch import nn
+import torch
+from torch import nn
 
 #: Keyword arguments of the official configs' ``model()`` (besides the shapes).
 OFFICIAL_MODEL_ARGS = dict(
@@ -51,7 +48,8 @@ CAMERAW2CAMERA = ((0., -1., 0., 0.), (0., 0., -1., 0.), (1., 0., 0., 0.), (0., 0
 
 def _deformable_attention_stand_in() -> types.ModuleType:
     """A ``MultiScaleDeformableAttention`` module computing the CUDA op's forward in PyTorch."""
-    from mmcv.ops.multi_scale_deform_attn import multi_scale_deformable_attn_pytorch
+    from mmcv.ops.multi_scale_deform_attn import \
+        multi_scale_deformable_attn_pytorch  # only where the official extension is missing
 
     def ms_deform_attn_forward(value, spatial_shapes, level_start_index, sampling_locations,
                                attention_weights, im2col_step):
@@ -69,10 +67,9 @@ def _deformable_attention_stand_in() -> types.ModuleType:
     return module
 
 
-def _mmdet_resnet50(pretrained: bool = False, **kwargs) -> 'nn.Module':
+def _mmdet_resnet50(pretrained: bool = False, **kwargs) -> nn.Module:
     """mmdet's ResNet-50 arranged like ``torchvision.models.resnet50()`` (children in order)."""
-    from mmdet.models.backbones import ResNet
-    from torch import nn
+    from mmdet.models.backbones import ResNet  # only where torchvision cannot be imported
     resnet = ResNet(depth=50, num_stages=4, out_indices=(3,), style='pytorch',
                     norm_cfg=dict(type='BN', requires_grad=True), norm_eval=False)
     model = nn.Module()
@@ -133,7 +130,7 @@ def _install_dependencies() -> Dict[str, str]:
 
 
 def build_official_model(source_dir: str, arch: str,
-                         checkpoint: Optional[str] = None) -> Tuple['nn.Module', Dict[str, str]]:
+                         checkpoint: Optional[str] = None) -> Tuple[nn.Module, Dict[str, str]]:
     """Build the official model of one architecture from a checkout, in eval mode.
 
     Args:
@@ -156,7 +153,6 @@ def build_official_model(source_dir: str, arch: str,
         sys.path.insert(0, osp.abspath(source_dir))
     module_name, class_name, extra = OFFICIAL_MODEL_ARGS[arch]
     model_class = getattr(importlib.import_module(module_name), class_name)
-    import torch
     torch.manual_seed(0)
     model = model_class(**COMMON_ARGS, **extra)
     if checkpoint is not None:
@@ -177,8 +173,8 @@ def build_official_model(source_dir: str, arch: str,
     return model.eval(), notes
 
 
-def official_camera(intrinsic: 'torch.Tensor', ground2cam: 'torch.Tensor'
-                    ) -> Tuple['torch.Tensor', 'torch.Tensor']:
+def official_camera(intrinsic: torch.Tensor, ground2cam: torch.Tensor
+                    ) -> Tuple[torch.Tensor, torch.Tensor]:
     """Our camera (K, ground -> OpenCV camera) as the official inputs (K, road -> Waymo camera).
 
     Our ground frame is the official road frame; the official model left-multiplies
@@ -191,7 +187,6 @@ def official_camera(intrinsic: 'torch.Tensor', ground2cam: 'torch.Tensor'
     Returns:
         tuple[Tensor, Tensor]: (1, 3, 3) intrinsic and (1, 4, 4) road2cam, float32.
     """
-    import torch
     waymo2opencv = torch.tensor(CAMERAW2CAMERA, dtype=torch.float64)
     road2cam = torch.linalg.solve(waymo2opencv, torch.as_tensor(ground2cam, dtype=torch.float64))
     return (torch.as_tensor(intrinsic, dtype=torch.float32)[None],
