@@ -12,19 +12,11 @@ Usage:
 
 torch, mmengine and the plugin are imported after the arguments are parsed.
 """
-from __future__ import annotations
-
 import argparse
 import math
 import time
-from typing import TYPE_CHECKING
 
-
-from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_config_args, parse_cfg_options
-
-if TYPE_CHECKING:
-    import torch
-    from mmengine.config import Config
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_config_args, load_config
 
 
 def parse_args() -> argparse.Namespace:
@@ -36,7 +28,7 @@ def parse_args() -> argparse.Namespace:
     return parser.parse_args()
 
 
-def view_transform_cfg(cfg: Config) -> dict:
+def view_transform_cfg(cfg) -> dict:
     """The view-transform config, with the model's grid pushed down for detector configs."""
     if 'view_transform' in cfg:
         return cfg.view_transform
@@ -47,33 +39,28 @@ def view_transform_cfg(cfg: Config) -> dict:
     return vt_cfg
 
 
-def analytic_surfaces(lateral: torch.Tensor, forward: torch.Tensor) -> dict:
-    """Road surfaces inside the +-5 deg wedge: grade, crest, dip with camber, S-profile."""
-    import torch
+def analytic_surfaces(lateral, forward) -> dict:
+    """Road surfaces inside the +-5 deg wedge: grade, crest, dip with camber, S-profile, as
+    tensors shaped like ``lateral`` / ``forward`` (the sampler's cell coordinates, m)."""
     return {
-        'flat': torch.zeros_like(forward),
+        'flat': 0.0 * forward,
         'grade +4%': 0.04 * forward,
-        'crest': 1.6 * torch.exp(-((forward - 60.0) / 18.0)**2) - 0.2,
-        'dip + camber': -1.2 * torch.exp(-((forward - 45.0) / 15.0)**2) + 0.02 * lateral.abs(),
-        'S-profile': 0.9 * torch.sin(forward / 16.0) * (forward / 103.0) + 0.01 * lateral,
+        'crest': 1.6 * (-((forward - 60.0) / 18.0)**2).exp() - 0.2,
+        'dip + camber': -1.2 * (-((forward - 45.0) / 15.0)**2).exp() + 0.02 * lateral.abs(),
+        'S-profile': 0.9 * (forward / 16.0).sin() * (forward / 103.0) + 0.01 * lateral,
     }
 
 
 def main() -> None:
     args = parse_args()
+    cfg = load_config(args)
+    # torch, mmengine and the plugin load here, after the arguments
     import torch
-    from mmengine.config import Config
-    from mmengine.registry import init_default_scope
 
     from projects.HSDF_Lane.hsdf_lane.models.view_transforms.hsdf_view_transform import \
         oracle_hsdf
     from projects.HSDF_Lane.hsdf_lane.registry import MODELS
     from projects.HSDF_Lane.hsdf_lane.testing import forward_camera
-    cfg = Config.fromfile(args.config)
-    cfg_options = parse_cfg_options(args.cfg_options)
-    if cfg_options:
-        cfg.merge_from_dict(cfg_options)
-    init_default_scope(cfg.get('default_scope', 'mmdet3d'))
     view_transform = MODELS.build(view_transform_cfg(cfg)).eval()
     sampler, renderer = view_transform.sampler, view_transform.renderer
     mask = sampler.sample_mask

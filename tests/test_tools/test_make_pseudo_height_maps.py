@@ -1,5 +1,6 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""tools/dataset_converters/make_pseudo_height_maps.py: geometry by hand, then E and F end to end
+"""tools/dataset_converters/make_pseudo_height_maps.py (hsdf_lane/datasets/converters/
+pseudo_height_maps.py): geometry by hand, then E and F end to end
 on the synthetic set against its exact height maps.
 
 The synthetic generator renders no LiDAR: :func:`synthesize_lidar` samples a point cloud on the
@@ -7,14 +8,15 @@ exact road surface of a frame (its dense height map, i.e. the surface at the cel
 with range-dependent density, 2 cm noise, 10 % returns 0.5-2 m above the road (vehicles, poles)
 and off-road returns 3 m up, and writes it in the Waymo vehicle frame.
 """
-import importlib.util
 import os
 import os.path as osp
+import runpy
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from projects.HSDF_Lane.hsdf_lane.datasets.converters import pseudo_height_maps as tool
 from projects.HSDF_Lane.hsdf_lane.datasets.lane_parsing import load_openlane_json
 from projects.HSDF_Lane.hsdf_lane.datasets.openlane_dataset import scan_openlane_annotations
 from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
@@ -22,10 +24,9 @@ from projects.HSDF_Lane.hsdf_lane.structures.bev_grid import BEVGrid
 from projects.HSDF_Lane.hsdf_lane.structures.camera_frames import openlane_lane_to_ground
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-SPEC = importlib.util.spec_from_file_location(
-    'make_pseudo_height_maps', REPO_ROOT / 'tools/dataset_converters/make_pseudo_height_maps.py')
-tool = importlib.util.module_from_spec(SPEC)
-SPEC.loader.exec_module(tool)
+TOOL_MAIN = runpy.run_path(
+    str(REPO_ROOT / 'tools' / 'dataset_converters' / 'make_pseudo_height_maps.py'),
+    run_name='make_pseudo_height_maps')['main']
 
 GRID = BEVGrid.from_cfg(dict(forward_range=(3., 13.), lateral_range=(-4., 4.), resolution=0.5))
 PAPER_GRID = BEVGrid()
@@ -156,9 +157,9 @@ def synthetic_root(tmp_path_factory):
 def test_lane_and_lidar_pseudo_maps_against_the_exact_maps(synthetic_root, tmp_path):
     out_e, out_f, lidar = (str(tmp_path / name) for name in ('e', 'f', 'lidar'))
     common = ['--data-root', synthetic_root, '--split', 'training', '--compare-gt']
-    lanes = tool.main(['lanes', '--out-dir', out_e] + common)
+    lanes = TOOL_MAIN(['lanes', '--out-dir', out_e] + common)
     synthesize_lidar(synthetic_root, 'training', lidar)
-    fused = tool.main(['lidar', '--out-dir', out_f, '--lidar-dir', lidar] + common)
+    fused = TOOL_MAIN(['lidar', '--out-dir', out_f, '--lidar-dir', lidar] + common)
     print(f'\npseudo height maps vs exact: E (lanes) MAE {lanes["mae"]:.4f} m, RMSE '
           f'{lanes["rmse"]:.4f} m, coverage {lanes["coverage"]:.3f}; F (LiDAR + lanes) MAE '
           f'{fused["mae"]:.4f} m, RMSE {fused["rmse"]:.4f} m, coverage {fused["coverage"]:.3f}')
@@ -177,7 +178,7 @@ def test_lane_and_lidar_pseudo_maps_against_the_exact_maps(synthetic_root, tmp_p
 
 def test_missing_lidar_file_names_the_file(synthetic_root, tmp_path):
     with pytest.raises(FileNotFoundError, match='LiDAR file does not exist'):
-        tool.main(['lidar', '--data-root', synthetic_root, '--out-dir', str(tmp_path / 'o'),
+        TOOL_MAIN(['lidar', '--data-root', synthetic_root, '--out-dir', str(tmp_path / 'o'),
                    '--lidar-dir', str(tmp_path / 'none')])
     bad = tmp_path / 'bad.bin'
     np.arange(7, dtype=np.float32).tofile(bad)

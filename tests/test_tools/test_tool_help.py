@@ -48,7 +48,9 @@ def test_the_tools_are_found():
     for tool in ('tools/train.py', 'tools/eval_openlane.py', 'tools/misc/print_config.py',
                  'tools/deployment/pytorch2onnx.py', 'demo/lane3d_demo.py'):
         assert tool in TOOLS
-    assert 'tools/lane_tool_common.py' not in TOOLS  # a module, not a command
+    # every tool is a command: nothing in tools/ is imported by another tool
+    assert all((REPO_ROOT / tool).read_text(encoding='utf-8').count("__name__ == '__main__'")
+               for tool in TOOLS)
 
 
 @pytest.mark.parametrize('tool', TOOLS)

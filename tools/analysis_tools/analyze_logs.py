@@ -60,11 +60,9 @@ def curve(records: Dict[str, List[dict]], key: str):
 
 def plot_curve(args: argparse.Namespace) -> str:
     """One panel per key, one line per log; writes ``args.out`` (or shows it)."""
-    import matplotlib
-    if args.out:
-        matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
+    import matplotlib.pyplot as plt  # only this task draws (and pays for the import)
+    if args.backend or args.out:
+        plt.switch_backend(args.backend or 'Agg')
     logs = [load_json_log(path) for path in args.json_logs]
     legends = args.legend or [osp.basename(osp.dirname(osp.dirname(osp.abspath(path))))
                               or path for path in args.json_logs]
@@ -146,9 +144,6 @@ def parse_args(argv=None) -> argparse.Namespace:
 def main(argv=None):
     args = parse_args(argv)
     if args.task == 'plot_curve':
-        if args.backend:
-            import matplotlib
-            matplotlib.use(args.backend)
         return plot_curve(args)
     return cal_train_time(args)
 

@@ -19,6 +19,7 @@ import math
 import os.path as osp
 
 
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.height_map_eval import range_bin_name
 from projects.HSDF_Lane.hsdf_lane_core.tool_config import (add_common_args, load_config,
                                                           point_test_at_split)
 
@@ -123,7 +124,6 @@ def configure(cfg, args: argparse.Namespace) -> str:
 
 def range_rows(metrics: dict, bins) -> list:
     """One dict per bin: ``bin`` and the :data:`RANGE_KEYS` of ``metrics``."""
-    from projects.HSDF_Lane.hsdf_lane_core.evaluation.height_map_eval import range_bin_name
     rows = []
     for start, end in zip(bins[:-1], bins[1:]):
         stem = f'{PREFIX}/{range_bin_name(start, end)}/'
@@ -163,11 +163,10 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     cfg = load_config(args)
     split = configure(cfg, args)
-    from mmengine.dist import is_main_process
-    from mmengine.runner import Runner
+    from mmengine.runner import Runner  # after the arguments: --help answers at once
     runner = Runner.from_cfg(cfg)
     metrics = runner.test()
-    if not is_main_process():
+    if runner.rank != 0:
         return
     rows = range_rows(metrics, args.bins)
     print(f'Height-map errors by forward range (m): {args.config}, {args.checkpoint}, '

@@ -22,7 +22,7 @@ Usage:
         [--sources synthetic random model] [--frames 20] [--repeats 3] [--seed 0]
         [--cluster-order far_first|near_first]
 
-torch, SciPy, mmengine and the plugin are imported after the arguments are parsed.
+torch, mmengine and the plugin are imported after the arguments are parsed.
 """
 import os
 
@@ -64,7 +64,6 @@ def synthetic_maps(bev_grid: dict, frames: int, seed: int) -> List[Maps]:
 def _noisy(instance: np.ndarray, offset: np.ndarray, height: np.ndarray,
            rng: np.random.Generator) -> Maps:
     """(H, W) GT instance ids, offsets and heights -> noisy model-like maps."""
-    from scipy.special import logit
     lanes = instance > 0
     neighbours = np.zeros_like(lanes)
     neighbours[:, 1:] |= lanes[:, :-1]
@@ -78,7 +77,8 @@ def _noisy(instance: np.ndarray, offset: np.ndarray, height: np.ndarray,
     centres = 10.0 * np.stack([np.cos(angle), np.sin(angle)])
     embedding = np.where(ids > 0, centres + rng.normal(0, 1, centres.shape),
                          rng.normal(0, 5, centres.shape))
-    offset_logit = logit(np.clip(offset, 0.05, 0.95)) + rng.normal(0, 0.3, offset.shape)
+    offset = np.clip(offset, 0.05, 0.95)
+    offset_logit = np.log(offset / (1.0 - offset)) + rng.normal(0, 0.3, offset.shape)
     return dict(seg=seg[None], embedding=embedding, offset=offset_logit[None],
                 height=(np.nan_to_num(height) + rng.normal(0, 0.05, height.shape))[None])
 

@@ -77,12 +77,8 @@ run_step "deformable-attention CUDA vs CPU parity" "${LOGS}/parity.log" \
   "$PYTHON" -m pytest -q -rs -p no:cacheprovider tests/test_models/test_layers -k cuda || true
 if grep -q "skipped" "${LOGS}/parity.log"; then FAILED+=("parity tests skipped"); fi
 
-# ---- 2. latency at fp32 and fp16 (the benchmark tool of the repository)
-if [[ -f tools/analysis_tools/benchmark.py ]]; then
-  BENCH=(tools/analysis_tools/benchmark.py)
-else
-  BENCH=(tools/benchmarks/benchmark_model.py)
-fi
+# ---- 2. latency at fp32 and fp16 (the model benchmark of the repository)
+BENCH=(tools/benchmarks/benchmark_model.py)
 for precision in fp32 fp16; do
   extra=()
   [[ $precision == fp16 ]] && extra=(--fp16)
