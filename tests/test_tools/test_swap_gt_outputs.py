@@ -1,10 +1,12 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""tools/analysis_tools/swap_gt_outputs.py: GT maps swapped in give the expected scores."""
-import importlib.util
+"""tools/analysis_tools/swap_gt_outputs.py (hsdf_lane/evaluation/gt_swap.py): GT maps swapped in
+give the expected scores."""
 import json
 import os
+import runpy
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import torch
@@ -14,6 +16,7 @@ from mmengine.runner import save_checkpoint
 from mmengine.structures import PixelData
 
 from projects.HSDF_Lane.hsdf_lane.datasets.synthetic import generate_synthetic_openlane
+from projects.HSDF_Lane.hsdf_lane.evaluation import gt_swap
 from projects.HSDF_Lane.hsdf_lane.registry import MODELS
 from projects.HSDF_Lane.hsdf_lane.structures import LaneDataSample
 
@@ -22,11 +25,10 @@ CONFIG = REPO_ROOT / 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-o
 
 
 def _load_tool():
-    path = REPO_ROOT / 'tools/analysis_tools/swap_gt_outputs.py'
-    spec = importlib.util.spec_from_file_location('swap_gt_outputs', path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    """The scoring module with the command line's ``main``."""
+    main = runpy.run_path(str(REPO_ROOT / 'tools/analysis_tools/swap_gt_outputs.py'),
+                          run_name='swap_gt_outputs')['main']
+    return SimpleNamespace(**vars(gt_swap), main=main)
 
 
 def test_swapped_outputs_replace_only_the_named_maps():

@@ -6,6 +6,7 @@ The tools are found, not listed: every ``tools/**/*.py`` and ``demo/*.py`` with 
 on ``sys.path``) inside a probe that then reports the exit status and which of the heavy
 packages (torch, mmengine, mmcv, mmdet, mmdet3d, OpenCV) got imported: none may be.
 """
+import ast
 import json
 import os
 import subprocess
@@ -48,9 +49,30 @@ def test_the_tools_are_found():
     for tool in ('tools/train.py', 'tools/eval_openlane.py', 'tools/misc/print_config.py',
                  'tools/deployment/pytorch2onnx.py', 'demo/lane3d_demo.py'):
         assert tool in TOOLS
-    # every tool is a command: nothing in tools/ is imported by another tool
-    assert all((REPO_ROOT / tool).read_text(encoding='utf-8').count("__name__ == '__main__'")
-               for tool in TOOLS)
+
+
+#: (tool, module beside it) imports still allowed: the evaluation benchmark's frame set
+SIBLING_IMPORTS = {('tools/benchmarks/benchmark_openlane_eval.py', 'openlane_eval_set')}
+
+
+def test_no_tool_edits_sys_path_or_imports_another_tool():
+    """The tools stand on the installed package: no ``sys.path`` edit, no import of a module
+    that lives in ``tools/`` (code shared by tools belongs in the package)."""
+    siblings = {path.stem for path in (REPO_ROOT / 'tools').rglob('*.py')}
+    found = []
+    for path in sorted((REPO_ROOT / 'tools').rglob('*.py')) + sorted(
+            (REPO_ROOT / 'demo').glob('*.py')):
+        tool = path.relative_to(REPO_ROOT).as_posix()
+        for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+            if isinstance(node, ast.Attribute) and node.attr == 'path' and \
+                    isinstance(node.value, ast.Name) and node.value.id == 'sys':
+                found.append(f'{tool}:{node.lineno} uses sys.path')
+            names = ([alias.name for alias in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ''] if isinstance(node, ast.ImportFrom) else [])
+            for name in names:
+                if name.split('.')[0] in siblings and (tool, name) not in SIBLING_IMPORTS:
+                    found.append(f'{tool}:{node.lineno} imports {name} from tools/')
+    assert found == []
 
 
 @pytest.mark.parametrize('tool', TOOLS)
