@@ -95,6 +95,7 @@ def main(argv=None) -> dict:
     args.run_start = run_start
     os.chdir(REPO_ROOT)
     from projects.HSDF_Lane.hsdf_lane.apis.cpu_demo import run
+    args.import_seconds = time.time() - run_start  # torch, mmengine, the plugin
     return run(args)
 
 

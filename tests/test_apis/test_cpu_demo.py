@@ -76,7 +76,8 @@ def _runner(done=0, interval=30, val_frames=40, batch=4, max_iters=10**7):
 
 
 def test_budget_plan_by_hand():
-    hook = TimeBudgetHook(end_time=1000.0, reserve_factor=2.0, margin=2.0)
+    hook = TimeBudgetHook(end_time=1000.0, margin=2.0)
+    hook.reserve_factor = 2.0  # the final validation and as much again (before_train sets it)
     hook.iter_seconds = [5.0, 1.0, 1.0]  # the first (loader start) is left out
     assert hook.seconds_per_iter == 1.0
     # no validation measured yet: 40 frames at the training cost of 1 s per 4 frames = 10 s;
@@ -110,8 +111,8 @@ def test_budget_learning_rate_by_hand():
     hook._set_lr(runner, 399)
     assert 0 < groups[0]['lr'] < 1e-6
     assert hook.warmup_length == 40
-    with pytest.raises(ValueError, match='reserve_factor must be >= 1'):
-        TimeBudgetHook(end_time=0.0, reserve_factor=0.5)
+    with pytest.raises(ValueError, match='margin, extra_eval_frames, extra_eval_factor and'):
+        TimeBudgetHook(end_time=0.0, extra_eval_frames=-1)
 
 
 def test_fixed_schedule_and_shifted_split_in_the_config(tmp_path):
@@ -170,14 +171,18 @@ def _dataset(root):
     return DATASETS.build(_load(str(root)).val_dataloader.dataset)
 
 
-@pytest.mark.parametrize('budget', [40.0])
+@pytest.mark.slow
+@pytest.mark.parametrize('budget', [120.0])
 def test_time_budget_run_uses_85_to_100_percent(tiny_set, tmp_path, budget):
-    """A fresh process (imports and set-up inside the budget) on the tiny set."""
+    """A fresh process on 8 frames of the tiny set (a pass: 2 iterations): its imports, the
+    Runner's set-up, the final evaluations and the end of the process are inside the budget,
+    so it is about twice what they take on a loaded 2-core machine."""
     env = dict(os.environ, PYTHONPATH=str(REPO_ROOT), OMP_NUM_THREADS='1')
     start = time.time()
     proc = subprocess.run([sys.executable, str(REPO_ROOT / 'tools' / 'run_demo.py'), *TINY,
                            '--data-root', str(tiny_set), '--work-dir', str(tmp_path),
-                           '--time-budget', f'{budget:.0f}s'],
+                           '--time-budget', f'{budget:.0f}s', '--cfg-options',
+                           'train_dataloader.dataset.indices=8'],
                           cwd=REPO_ROOT, env=env, capture_output=True, text=True, timeout=300)
     wall = time.time() - start
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -185,9 +190,9 @@ def test_time_budget_run_uses_85_to_100_percent(tiny_set, tmp_path, budget):
     schedule = summary['schedule']
     assert schedule['source'] == f'sized to --time-budget {budget:.0f} s'
     assert 0.85 <= schedule['budget_used'] <= 1.0, schedule
-    assert wall <= budget, (wall, schedule)  # the process as a whole, exit included
+    assert 0.85 * budget <= wall <= budget, (wall, schedule)  # the process, exit included
     assert schedule['total_iters'] >= 2 and schedule['validations'] >= 1
-    assert schedule['iters_per_pass'] == 4 and schedule['train_frames'] == 16
+    assert schedule['iters_per_pass'] == 2 and schedule['train_frames'] == 8
     assert Path(summary['checkpoint']).name == f'iter_{schedule["total_iters"]}.pth'
     assert Path(summary['checkpoint']).is_file()
     assert f'of the {budget:.0f} s budget' in proc.stdout and '% used)' in proc.stdout

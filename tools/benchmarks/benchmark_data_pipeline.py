@@ -11,13 +11,22 @@ Usage (on a synthetic set from ``tools/create_synthetic_openlane.py`` or real Op
         [--ann-file openlane_lane3d_1000_infos_training.pkl] [--num-frames 50] [--repeats 3] \
         [--config configs/_base_/datasets/openlane-1000.py] [--size H W]
 """
-import argparse
-import copy
 import os
-import os.path as osp
-import time
-from collections import OrderedDict
-from typing import List, Optional, Tuple
+
+for _name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ[_name] = '1'  # one core: set before NumPy and torch are imported
+
+import argparse  # noqa: E402
+import copy  # noqa: E402
+import os.path as osp  # noqa: E402
+import time  # noqa: E402
+from collections import OrderedDict  # noqa: E402
+from typing import List, Optional, Tuple  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import (  # noqa: E402
+    add_config_args, load_config)
 
 TARGET_STAGES = ('LoadLaneHeightMap', 'GenerateBEVLaneTargets', 'GenerateImageLaneTargets')
 DEFAULT_CONFIG = osp.join(osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__)))),
@@ -57,6 +66,7 @@ def parse_args() -> argparse.Namespace:
                         'training pipeline')
     parser.add_argument('--size', type=int, nargs=2, help='network input h w (default: the '
                         "config's)")
+    add_config_args(parser, data_root=False)
     return parser.parse_args()
 
 
@@ -89,20 +99,14 @@ def time_stages(dataset, transforms: list, num_frames: int, repeats: int):
 
 def main() -> None:
     args = parse_args()
-    for name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
-        os.environ[name] = '1'  # before NumPy and torch are imported
+    cfg = load_config(args)
+    # OpenCV and the plugin (torch, with OMP_NUM_THREADS=1 one thread) load after the arguments
     import cv2
-    import numpy as np
-    import torch
-    from mmengine.config import Config
 
-    from projects.HSDF_Lane.hsdf_lane import datasets  # noqa: F401  (registers the classes)
     from projects.HSDF_Lane.hsdf_lane.registry import DATASETS, TRANSFORMS
-    cfg = Config.fromfile(args.config)
     dataset_cfg = dataset_config(cfg, args)
     pipeline = train_pipeline(cfg.train_dataloader.dataset, tuple(args.size) if args.size else None)
     input_size = next(step['size'] for step in pipeline if step['type'] == 'LaneResize')
-    torch.set_num_threads(1)
     cv2.setNumThreads(1)
     start = time.perf_counter()
     dataset = DATASETS.build(dataset_cfg)

@@ -17,6 +17,7 @@ import os
 import os.path as osp
 
 
+from projects.HSDF_Lane.hsdf_lane_core.evaluation.openlane_io import frame_key
 from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_config_args, load_config
 
 
@@ -33,13 +34,14 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> list:
     args = parse_args(argv)
+    cfg = load_config(args)
+    # mmengine and the plugin (torch) load here, after the arguments
     from mmengine.registry import init_default_scope
     from mmengine.utils import ProgressBar
-    cfg = load_config(args)
-    init_default_scope(cfg.get('default_scope', 'mmdet3d'))
-    from projects.HSDF_Lane.hsdf_lane.evaluation.functional import frame_key
+
     from projects.HSDF_Lane.hsdf_lane.registry import DATASETS
     from projects.HSDF_Lane.hsdf_lane.visualization import Lane3DLocalVisualizer
+    init_default_scope(cfg.get('default_scope', 'mmdet3d'))
 
     dataset = DATASETS.build(cfg[f'{args.split}_dataloader'].dataset)
     visualizer = Lane3DLocalVisualizer(name='browse_dataset', bev_grid=cfg.model.bev_grid)

@@ -47,6 +47,10 @@ TABLE_ROWS = (('F1', 'F1'), ('recall', 'recall'), ('precision', 'precision'),
 #: the cost of the same number of validation frames.
 SHIFTED_COST_FACTOR = 1.5
 MAX_WARMUP_FRACTION = 0.1  # a shortened schedule warms up for at most this fraction of it
+#: Seconds of a time budget kept free: a + b * budget + c * the seconds the imports took (the
+#: checkpoint save, the end of the process after the summary: unloading the modules costs a
+#: share of what loading them did).
+BUDGET_MARGIN = (3.0, 0.01, 0.5)
 
 
 def check_train_style(data_root: str, train_style: str) -> None:
@@ -123,32 +127,36 @@ def apply_fixed_schedule(cfg, epochs: int, iters: int, options: dict) -> int:
         warmup['end'] = min(warmup['end'], max(1, int(epochs * iters * MAX_WARMUP_FRACTION)))
     cfg.default_hooks.checkpoint['interval'] = epochs
     if iters * batch < train_frames:
-        dataset['indices'] = [i * train_frames // (iters * batch) for i in range(iters * batch)]
+        own = dataset.get('indices')  # the config's own subset: a count or a list
+        pool = list(range(own)) if isinstance(own, int) else list(own or range(train_frames))
+        dataset['indices'] = [pool[i * train_frames // (iters * batch)]
+                              for i in range(iters * batch)]
     return train_frames
 
 
-def apply_time_budget(cfg, end_time: float, extra_eval_frames: int, margin: float) -> dict:
+def apply_time_budget(cfg, end_time: float, extra_eval_frames: int, margin: float) -> None:
     """Turn the config's schedule into an ``IterBasedTrainLoop`` stopped by a
     ``TimeBudgetHook`` at ``end_time`` less the final evaluations: the validation (in-loop,
     after every pass over the training frames) and ``extra_eval_frames`` frames of other
     splits. The config's warm-up length and learning rate are kept; the cosine runs over the
-    budget. Returns the hook's config."""
+    budget."""
     warmup = _warmup(cfg)
-    val_frames = len(DATASETS.build(copy.deepcopy(cfg.val_dataloader.dataset)))
-    train_frames = len(DATASETS.build(copy.deepcopy(cfg.train_dataloader.dataset)))
-    batch = int(cfg.train_dataloader.batch_size)
     hook = dict(type='TimeBudgetHook', end_time=end_time, margin=margin,
-                reserve_factor=1.0 + SHIFTED_COST_FACTOR * extra_eval_frames / max(val_frames, 1),
+                extra_eval_frames=extra_eval_frames, extra_eval_factor=SHIFTED_COST_FACTOR,
                 warmup_iters=int(warmup['end']) if warmup else 0,
                 warmup_start_factor=float(warmup.get('start_factor', 1e-2)) if warmup else 1.0,
                 max_warmup_fraction=MAX_WARMUP_FRACTION)
-    cfg.train_cfg = dict(type='IterBasedTrainLoop', max_iters=10**7,
-                         val_interval=-(-train_frames // batch))
+    # max_iters: the hook plans the real total from the second iteration on
+    cfg.train_cfg = dict(type='IterBasedTrainLoop', max_iters=10**7, val_interval=10**7)
     cfg.param_scheduler = None
     cfg.default_hooks.checkpoint.update(by_epoch=False, interval=-1, save_last=True)
     cfg.log_processor = dict(cfg.get('log_processor', {}), by_epoch=False)
     cfg.custom_hooks = list(cfg.get('custom_hooks', [])) + [hook]
-    return dict(train_frames=train_frames, val_frames=val_frames)
+    visualization = cfg.default_hooks.get('visualization')
+    if visualization is not None and visualization.get('draw'):
+        # every validation draws its figures, so that the measured validations (from which the
+        # final ones are reserved) include them; the last one's are kept
+        visualization['last_epoch_only'] = False
 
 
 class DemoRecordHook(Hook):
@@ -227,16 +235,20 @@ def run(args: argparse.Namespace) -> dict:
     options = parse_cfg_options(args.cfg_options) or {}
     batch = int(cfg.train_dataloader.batch_size)
     if args.time_budget is not None:
-        extra = 0 if args.no_shifted else sum(1 for line in open(shifted_list(args.data_root))
-                                               if line.strip())
-        margin = 2.0 + 0.01 * args.time_budget
-        frames = apply_time_budget(cfg, args.run_start + args.time_budget, extra, margin)
+        extra = 0
+        if not args.no_shifted:
+            with open(shifted_list(args.data_root)) as handle:
+                extra = sum(1 for line in handle if line.strip())
+        a, b, c = BUDGET_MARGIN
+        apply_time_budget(cfg, args.run_start + args.time_budget, extra,
+                          margin=a + b * args.time_budget + c * getattr(args, 'import_seconds', 0))
         source = f'sized to --time-budget {args.time_budget:.0f} s'
+        train_frames = None
     elif args.schedule is not None:
-        frames = dict(train_frames=apply_fixed_schedule(cfg, *args.schedule, options))
+        train_frames = apply_fixed_schedule(cfg, *args.schedule, options)
         source = f'--schedule {args.schedule[0]}x{args.schedule[1]}'
     else:
-        frames = dict(train_frames=None)
+        train_frames = None
         source = "the config's"
     runner = Runner.from_cfg(cfg)
     record = DemoRecordHook()
@@ -255,7 +267,7 @@ def run(args: argparse.Namespace) -> dict:
                                               record.flat.get('test'))
     loader = runner.train_dataloader
     schedule = dict(source=source, batch_size=batch, total_iters=record.iterations,
-                    train_frames=frames['train_frames'] or len(loader.dataset),
+                    train_frames=train_frames or len(loader.dataset),
                     validations=validations, val_seconds=record.val_seconds[:validations], budget_seconds=args.time_budget)
     if by_iter:
         hook = next(h for h in runner.hooks if isinstance(h, TimeBudgetHook))

@@ -17,10 +17,12 @@ class TimeBudgetHook(Hook):
     Before every iteration the hook re-plans the total number of iterations from what is left
     until ``end_time`` and the measured costs: the mean seconds per iteration over the last
     ``window`` iterations (data loading included, validations excluded) and the seconds of the
-    latest validation pass. It keeps free ``reserve_factor`` validations for after training
-    (the final validation counts as 1; evaluations the caller runs after ``Runner.train()``
-    add to it) and ``margin`` seconds, subtracts the in-loop validations still to come every
-    ``val_interval`` iterations, and writes the plan into the loop's ``max_iters``. Once the
+    latest validation pass. It keeps free, for after training, the final validation, the
+    ``extra_eval_frames`` frames the caller evaluates after ``Runner.train()`` (at
+    ``extra_eval_factor`` times the validation cost per frame) and ``margin`` seconds,
+    subtracts the in-loop validations still to come every ``val_interval`` iterations (with
+    ``val_each_pass`` set to one pass over the training set when training starts), and writes
+    the plan into the loop's ``max_iters``. Once the
     next iteration would end after that point, it is the last one: the loop validates and the
     checkpoint hook saves (``save_last``) as after any planned last iteration. Until the first
     validation has run its cost is estimated as the frames of the validation set at the
@@ -34,8 +36,11 @@ class TimeBudgetHook(Hook):
 
     Args:
         end_time (float): ``time.time()`` by which everything after training must be done.
-        reserve_factor (float): validation passes kept for after training (>= 1).
         margin (float): seconds kept free besides. Defaults to 0.
+        extra_eval_frames (int): frames evaluated after training besides the final validation.
+        extra_eval_factor (float): their cost per frame relative to a validation frame.
+        val_each_pass (bool): validate after every pass over the training set. Defaults to
+            True (else the loop's ``val_interval`` stays).
         warmup_iters (int): warm-up length before the cap. Defaults to 0 (none).
         warmup_start_factor (float): learning-rate factor of the first iteration.
         max_warmup_fraction (float): the warm-up is at most this fraction of the total.
@@ -46,17 +51,23 @@ class TimeBudgetHook(Hook):
 
     def __init__(self,
                  end_time: float,
-                 reserve_factor: float = 1.0,
                  margin: float = 0.0,
+                 extra_eval_frames: int = 0,
+                 extra_eval_factor: float = 1.0,
+                 val_each_pass: bool = True,
                  warmup_iters: int = 0,
                  warmup_start_factor: float = 1e-2,
                  max_warmup_fraction: float = 0.1,
                  window: int = 50) -> None:
-        if reserve_factor < 1 or margin < 0 or warmup_iters < 0 or window < 1:
-            raise ValueError(f'TimeBudgetHook: reserve_factor must be >= 1, margin and '
-                             f'warmup_iters >= 0, window >= 1; got {reserve_factor}, {margin}, '
-                             f'{warmup_iters}, {window}')
-        self.end_time, self.reserve_factor, self.margin = end_time, reserve_factor, margin
+        if min(margin, extra_eval_frames, extra_eval_factor, warmup_iters) < 0 or window < 1:
+            raise ValueError(f'TimeBudgetHook: margin, extra_eval_frames, extra_eval_factor and '
+                             f'warmup_iters must be >= 0, window >= 1; got {margin}, '
+                             f'{extra_eval_frames}, {extra_eval_factor}, {warmup_iters}, '
+                             f'{window}')
+        self.end_time, self.margin = end_time, margin
+        self.extra_eval_frames, self.extra_eval_factor = extra_eval_frames, extra_eval_factor
+        self.val_each_pass = val_each_pass
+        self.reserve_factor = 1.0  # validation passes kept for after training (before_train)
         self.warmup_iters, self.warmup_start_factor = warmup_iters, warmup_start_factor
         self.max_warmup_fraction, self.window = max_warmup_fraction, window
         self.iter_seconds: List[float] = []
@@ -73,6 +84,12 @@ class TimeBudgetHook(Hook):
         if runner.param_schedulers:
             raise ValueError('TimeBudgetHook sets the learning rate: set param_scheduler=None')
         self._base_lrs = [group['lr'] for group in runner.optim_wrapper.param_groups]
+        loop = runner.train_loop
+        if self.val_each_pass:
+            loop.val_interval = len(runner.train_dataloader)
+            loop.dynamic_intervals = [loop.val_interval]  # what the loop re-reads each iteration
+        val_frames = max(len(runner.val_loop.dataloader.dataset), 1)
+        self.reserve_factor = 1.0 + self.extra_eval_factor * self.extra_eval_frames / val_frames
 
     def before_train_iter(self, runner, batch_idx: int, data_batch=None) -> None:
         now = time.time()
