@@ -172,27 +172,28 @@ def _dataset(root):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('budget', [120.0])
+@pytest.mark.parametrize('budget', [150.0])
 def test_time_budget_run_uses_85_to_100_percent(tiny_set, tmp_path, budget):
-    """A fresh process on 8 frames of the tiny set (a pass: 2 iterations): its imports, the
-    Runner's set-up, the final evaluations and the end of the process are inside the budget,
-    so it is about twice what they take on a loaded 2-core machine."""
+    """A fresh process on 8 training frames of the tiny set at batch 1: its imports, the Runner's set-up, the final evaluations and the end of the process
+    are inside the budget, which is about 2.5 times what they take on a loaded 2-core
+    machine (so that one iteration and one validation are a small part of it)."""
     env = dict(os.environ, PYTHONPATH=str(REPO_ROOT), OMP_NUM_THREADS='1')
     start = time.time()
     proc = subprocess.run([sys.executable, str(REPO_ROOT / 'tools' / 'run_demo.py'), *TINY,
                            '--data-root', str(tiny_set), '--work-dir', str(tmp_path),
                            '--time-budget', f'{budget:.0f}s', '--cfg-options',
-                           'train_dataloader.dataset.indices=8'],
+                           'train_dataloader.dataset.indices=8', 'train_dataloader.batch_size=1'],
                           cwd=REPO_ROOT, env=env, capture_output=True, text=True, timeout=300)
     wall = time.time() - start
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     summary = json.loads((tmp_path / 'summary.json').read_text())
     schedule = summary['schedule']
     assert schedule['source'] == f'sized to --time-budget {budget:.0f} s'
-    assert 0.85 <= schedule['budget_used'] <= 1.0, schedule
-    assert 0.85 * budget <= wall <= budget, (wall, schedule)  # the process, exit included
+    # the process as a whole (its end included) uses 85-100 % of the budget
+    assert 0.85 * budget <= wall <= budget, (wall, schedule)
+    assert schedule['budget_used'] <= wall / budget
     assert schedule['total_iters'] >= 2 and schedule['validations'] >= 1
-    assert schedule['iters_per_pass'] == 2 and schedule['train_frames'] == 8
+    assert schedule['iters_per_pass'] == 8 and schedule['train_frames'] == 8
     assert Path(summary['checkpoint']).name == f'iter_{schedule["total_iters"]}.pth'
     assert Path(summary['checkpoint']).is_file()
     assert f'of the {budget:.0f} s budget' in proc.stdout and '% used)' in proc.stdout

@@ -50,7 +50,7 @@ MAX_WARMUP_FRACTION = 0.1  # a shortened schedule warms up for at most this frac
 #: Seconds of a time budget kept free: a + b * budget + c * the seconds the imports took (the
 #: checkpoint save, the end of the process after the summary: unloading the modules costs a
 #: share of what loading them did).
-BUDGET_MARGIN = (3.0, 0.01, 0.5)
+BUDGET_MARGIN = (3.0, 0.01, 0.4)
 
 
 def check_train_style(data_root: str, train_style: str) -> None:
