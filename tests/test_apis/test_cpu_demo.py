@@ -174,9 +174,10 @@ def _dataset(root):
 @pytest.mark.slow
 @pytest.mark.parametrize('budget', [150.0])
 def test_time_budget_run_uses_85_to_100_percent(tiny_set, tmp_path, budget):
-    """A fresh process on 8 training frames of the tiny set at batch 1: its imports, the Runner's set-up, the final evaluations and the end of the process
-    are inside the budget, which is about 2.5 times what they take on a loaded 2-core
-    machine (so that one iteration and one validation are a small part of it)."""
+    """A fresh process on 8 training frames of the tiny set at batch 1: its imports, the
+    Runner's set-up, the final evaluations and the end of the process are inside the budget,
+    which is about 2.5 times what they take on two busy cores (so that one iteration and one
+    validation are a small part of it)."""
     env = dict(os.environ, PYTHONPATH=str(REPO_ROOT), OMP_NUM_THREADS='1')
     start = time.time()
     proc = subprocess.run([sys.executable, str(REPO_ROOT / 'tools' / 'run_demo.py'), *TINY,

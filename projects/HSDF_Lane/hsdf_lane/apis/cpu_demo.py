@@ -268,7 +268,8 @@ def run(args: argparse.Namespace) -> dict:
     loader = runner.train_dataloader
     schedule = dict(source=source, batch_size=batch, total_iters=record.iterations,
                     train_frames=train_frames or len(loader.dataset),
-                    validations=validations, val_seconds=record.val_seconds[:validations], budget_seconds=args.time_budget)
+                    validations=validations, val_seconds=record.val_seconds[:validations],
+                    budget_seconds=args.time_budget)
     if by_iter:
         hook = next(h for h in runner.hooks if isinstance(h, TimeBudgetHook))
         schedule.update(iters_per_pass=runner.train_loop.val_interval,

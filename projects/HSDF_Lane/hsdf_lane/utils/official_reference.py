@@ -2,7 +2,8 @@
 """The official HSDF-Lane model, built from a user's checkout, for timing beside ours.
 
 ``tools/benchmarks/benchmark_model.py --official-source DIR`` (through
-:func:`.model_profiling.profile_model`) times the official research model (github.com/JiyongBoo/HSDF-Lane) in the same process as our inference paths. Nothing of
+:func:`.model_profiling.profile_model`) times the official research model
+(github.com/JiyongBoo/HSDF-Lane) in the same process as our inference paths. Nothing of
 the official code is part of this repository: the user clones it and passes the folder; this
 module imports ``models.model.hsdflane`` / ``models.model.hsdflane_fpn`` from there unmodified
 and supplies, only where the import would fail on a CPU machine:
