@@ -80,11 +80,11 @@ def test_budget_plan_by_hand():
     hook.reserve_factor = 2.0  # the final validation and as much again (before_train sets it)
     hook.iter_seconds = [5.0, 1.0, 1.0]  # the first (loader start) is left out
     assert hook.seconds_per_iter == 1.0
-    # no validation measured yet: 40 frames at the training cost of 1 s per 4 frames = 10 s;
-    # left = 1000 - 900 - 2 * 10 - 2 = 78 s. 60 iterations cost 60 s + the validation after
-    # iteration 30 (the one after the last iteration is in the reserve) = 70 s; 61 would add
-    # the one after iteration 60: 81 s
-    runner = _runner()
+    # no validation measured yet: 80 frames at half the training cost of 1 s per 4 frames =
+    # 10 s; left = 1000 - 900 - 2 * 10 - 2 = 78 s. 60 iterations cost 60 s + the validation
+    # after iteration 30 (the one after the last iteration is in the reserve) = 70 s; 61 would
+    # add the one after iteration 60: 81 s
+    runner = _runner(val_frames=80)
     assert hook.validation_estimate(runner) == 10.0
     assert hook.plan(runner, now=900.0) == 60
     hook.val_seconds = 4.0  # measured: left = 1000 - 900 - 8 - 2 = 90

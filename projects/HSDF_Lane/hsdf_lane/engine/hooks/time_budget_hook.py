@@ -9,6 +9,10 @@ from mmengine.runner import IterBasedTrainLoop
 
 from ...registry import HOOKS
 
+#: A validation frame's cost relative to a training frame's, before one is measured (a
+#: forward pass without backward, post-processing and metric included: well below this).
+VAL_FRAME_COST = 0.5
+
 
 @HOOKS.register_module()
 class TimeBudgetHook(Hook):
@@ -25,8 +29,9 @@ class TimeBudgetHook(Hook):
     the plan into the loop's ``max_iters``. Once the
     next iteration would end after that point, it is the last one: the loop validates and the
     checkpoint hook saves (``save_last``) as after any planned last iteration. Until the first
-    validation has run its cost is estimated as the frames of the validation set at the
-    training cost per frame (a pass costs less, so the estimate errs towards stopping early).
+    validation has run its cost is estimated as the frames of the validation set at
+    :data:`VAL_FRAME_COST` of the training cost per frame (inference alone costs a fraction of
+    a training step, so the estimate errs towards stopping early).
 
     The learning rate of every parameter group is ``base * warmup * cosine``: a linear
     warm-up from ``warmup_start_factor`` over ``min(warmup_iters, max_warmup_fraction *
@@ -115,12 +120,12 @@ class TimeBudgetHook(Hook):
         return sum(recent) / len(recent) if recent else None
 
     def validation_estimate(self, runner) -> float:
-        """Seconds of one validation pass: the latest measured, else the training cost of as
-        many frames as the validation set has."""
+        """Seconds of one validation pass: the latest measured, else :data:`VAL_FRAME_COST` of
+        the training cost of as many frames as the validation set has."""
         if self.val_seconds is not None:
             return self.val_seconds
         frames = len(runner.val_loop.dataloader.dataset)
-        return frames * self.seconds_per_iter / runner.train_dataloader.batch_size
+        return VAL_FRAME_COST * frames * self.seconds_per_iter / runner.train_dataloader.batch_size
 
     def plan(self, runner, now: float) -> int:
         """The total iterations that end training ``reserve`` seconds before ``end_time``."""
