@@ -10,5 +10,7 @@ importing this package (or any module in it) pulls in none of them. See ``docs/e
 This ``__init__`` deliberately imports nothing: ``camera_frames``, ``input_errors``,
 ``openlane_annotation`` (the OpenLane JSON field rules), ``apollo_jsonl`` (the Gen-LaneNet
 JSONL reader) and ``evaluation`` are imported by name; the datasets of the plugin use the same
-rules and reader as the evaluation.
+rules and reader as the evaluation. ``tool_config`` holds the argument and config handling of
+the command-line tools: the standard library at import (their ``--help`` stays fast), mmengine
+when one of its functions reads or changes a config.
 """
