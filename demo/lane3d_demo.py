@@ -25,7 +25,6 @@ import os.path as osp
 import numpy as np
 
 
-
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('image', help='camera image (any size)')
