@@ -78,7 +78,10 @@ def _runner(done=0, interval=30, val_frames=40, batch=4, max_iters=10**7):
 def test_budget_plan_by_hand():
     hook = TimeBudgetHook(end_time=1000.0, margin=2.0)
     hook.reserve_factor = 2.0  # the final validation and as much again (before_train sets it)
-    hook.iter_seconds = [5.0, 1.0, 1.0]  # the first (loader start) is left out
+    assert hook.seconds_per_iter is None
+    hook.iter_seconds = [5.0]  # the first alone (with the loaders' start) until there are more
+    assert hook.seconds_per_iter == 5.0
+    hook.iter_seconds = [5.0, 1.0, 1.0]  # then it is left out
     assert hook.seconds_per_iter == 1.0
     # no validation measured yet: 80 frames at half the training cost of 1 s per 4 frames =
     # 10 s; left = 1000 - 900 - 2 * 10 - 2 = 78 s. 60 iterations cost 60 s + the validation

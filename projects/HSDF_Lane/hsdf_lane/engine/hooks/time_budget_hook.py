@@ -101,7 +101,7 @@ class TimeBudgetHook(Hook):
         if self._stamp is not None:  # the previous iteration with its data, without validations
             self.iter_seconds.append(now - self._stamp - self._val_time)
         self._stamp, self._val_time = now, 0.0
-        if len(self.iter_seconds) >= 2:  # the first one includes the loaders' start
+        if self.iter_seconds:
             self.planned_iters = self.plan(runner, now)
             runner.train_loop._max_iters = self.planned_iters
         self._set_lr(runner, runner.iter)
@@ -115,8 +115,10 @@ class TimeBudgetHook(Hook):
 
     @property
     def seconds_per_iter(self) -> Optional[float]:
-        """Mean of the last ``window`` iteration times (None before the second iteration)."""
-        recent = self.iter_seconds[1:][-self.window:]
+        """Mean of the last ``window`` iteration times after the first, which includes the
+        loaders' start (that one alone, an overestimate, while it is the only one; None
+        before it)."""
+        recent = self.iter_seconds[1:][-self.window:] or self.iter_seconds[:1]
         return sum(recent) / len(recent) if recent else None
 
     def validation_estimate(self, runner) -> float:
