@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from mmengine.runner import BaseLoop
+from mmengine.runner import BaseLoop, IterBasedTrainLoop
 from mmengine.structures import InstanceData, PixelData
 from mmengine.visualization import Visualizer
 
@@ -90,6 +90,24 @@ def test_last_epoch_only(tmp_path, visualizer):
     hook.after_val_iter(runner, 0, None, _samples(tmp_path, 2))
     assert not (tmp_path / 'vis_data' / 'vis_image').exists()
     runner.epoch = 3
+    hook.before_val_epoch(runner)
+    hook.after_val_iter(runner, 0, None, _samples(tmp_path, 2))
+    assert len(list((tmp_path / 'vis_data' / 'vis_image').iterdir())) == 2
+
+
+def test_last_epoch_only_in_an_iteration_loop(tmp_path, visualizer):
+    """An ``IterBasedTrainLoop`` (one nominal epoch) draws in the validation after its last
+    iteration only."""
+    hook = LaneVisualizationHook(draw=True, interval=1, last_epoch_only=True)
+    runner = _runner(tmp_path, epoch=0)
+    runner._train_loop = object.__new__(IterBasedTrainLoop)  # only max_iters is read
+    runner._train_loop._max_iters, runner._train_loop._max_epochs = 10, 1
+    runner.iter = 5
+    hook.before_run(runner)
+    hook.before_val_epoch(runner)
+    hook.after_val_iter(runner, 0, None, _samples(tmp_path, 2))
+    assert not (tmp_path / 'vis_data' / 'vis_image').exists()
+    runner.iter = 10
     hook.before_val_epoch(runner)
     hook.after_val_iter(runner, 0, None, _samples(tmp_path, 2))
     assert len(list((tmp_path / 'vis_data' / 'vis_image').iterdir())) == 2
