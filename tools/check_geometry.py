@@ -10,25 +10,12 @@ seen by a Waymo-like camera, and the output shapes and time are printed.
 Usage:
     python tools/check_geometry.py configs/hsdf_lane/hsdf-geometry_openlane-grid.py
 
-torch, mmengine and the plugin are imported after the arguments are parsed.
+torch, mmengine and the plugin are imported after the arguments are parsed (the check is
+``hsdf_lane/utils/geometry_check.py``).
 """
-from __future__ import annotations
-
 import argparse
-import math
-import os.path as osp
-import sys
-import time
-from typing import TYPE_CHECKING
 
-if osp.dirname(osp.abspath(__file__)) not in sys.path:
-    sys.path.insert(0, osp.dirname(osp.abspath(__file__)))
-
-from lane_tool_common import add_config_args, parse_cfg_options  # noqa: E402
-
-if TYPE_CHECKING:
-    import torch
-    from mmengine.config import Config
+from projects.HSDF_Lane.hsdf_lane_core.tool_config import add_config_args, load_config
 
 
 def parse_args() -> argparse.Namespace:
@@ -40,81 +27,12 @@ def parse_args() -> argparse.Namespace:
     return parser.parse_args()
 
 
-def view_transform_cfg(cfg: Config) -> dict:
-    """The view-transform config, with the model's grid pushed down for detector configs."""
-    if 'view_transform' in cfg:
-        return cfg.view_transform
-    model = cfg.model
-    vt_cfg = model.view_transform
-    vt_cfg.sampler.setdefault('bev_grid', model.bev_grid)
-    vt_cfg.sampler.setdefault('input_size', model.input_size)
-    return vt_cfg
-
-
-def analytic_surfaces(lateral: torch.Tensor, forward: torch.Tensor) -> dict:
-    """Road surfaces inside the +-5 deg wedge: grade, crest, dip with camber, S-profile."""
-    import torch
-    return {
-        'flat': torch.zeros_like(forward),
-        'grade +4%': 0.04 * forward,
-        'crest': 1.6 * torch.exp(-((forward - 60.0) / 18.0)**2) - 0.2,
-        'dip + camber': -1.2 * torch.exp(-((forward - 45.0) / 15.0)**2) + 0.02 * lateral.abs(),
-        'S-profile': 0.9 * torch.sin(forward / 16.0) * (forward / 103.0) + 0.01 * lateral,
-    }
-
-
 def main() -> None:
     args = parse_args()
-    import torch
-    from mmengine.config import Config
-    from mmengine.registry import init_default_scope
-
-    from projects.HSDF_Lane.hsdf_lane.models.view_transforms.hsdf_view_transform import \
-        oracle_hsdf
-    from projects.HSDF_Lane.hsdf_lane.registry import MODELS
-    from projects.HSDF_Lane.hsdf_lane.testing import forward_camera
-    cfg = Config.fromfile(args.config)
-    cfg_options = parse_cfg_options(args.cfg_options)
-    if cfg_options:
-        cfg.merge_from_dict(cfg_options)
-    init_default_scope(cfg.get('default_scope', 'mmdet3d'))
-    view_transform = MODELS.build(view_transform_cfg(cfg)).eval()
-    sampler, renderer = view_transform.sampler, view_transform.renderer
-    mask = sampler.sample_mask
-    print(f'sampler: {sampler.extra_repr()}')
-    print(f'grid {sampler.grid.shape}, slots {mask.numel()}, valid {int(mask.sum())} '
-          f'({100.0 * mask.float().mean():.1f}%)')
-
-    lateral, forward = sampler.points[0, ..., 0], sampler.points[0, ..., 1]
-    worst = 0.0
-    print(f'{"surface":<14} {"rendered max|err| m":>20} {"mean":>10} '
-          f'{"nearest-sample max|err| m":>26}')
-    with torch.no_grad():
-        for name, surface in analytic_surfaces(lateral, forward).items():
-            surface = surface[None, None]
-            hsdf = oracle_hsdf(sampler.z_samples, surface).masked_fill(~mask, 0.0)
-            height, _, _ = renderer.render_height(hsdf, sampler.z_samples, mask,
-                                                  sampler.relative_span)
-            error = (height - surface).abs()
-            nearest = hsdf.abs().masked_fill(~mask, float('inf')).argmin(1, keepdim=True)
-            hard = sampler.z_samples[None].expand_as(hsdf).gather(1, nearest)
-            hard_error = (hard - surface).abs().max().item()
-            worst = max(worst, error.max().item())
-            print(f'{name:<14} {error.max().item():>20.2e} {error.mean().item():>10.2e} '
-                  f'{hard_error:>26.3f}')
-
-        in_h, in_w = sampler.input_size
-        feat = torch.randn(1, view_transform.field.in_channels, math.ceil(in_h / 16),
-                           math.ceil(in_w / 16))
-        intrinsic, ground2cam = (torch.as_tensor(m, dtype=torch.float32)[None]
-                                 for m in forward_camera(sampler.input_size))
-        start = time.perf_counter()
-        outputs = view_transform(feat, intrinsic, ground2cam)
-        seconds = time.perf_counter() - start
-    print(f'view transform on a {tuple(feat.shape)} feature map: height '
-          f'{tuple(outputs["height"].shape)}, features {tuple(outputs["features"].shape)}, '
-          f'hsdf {tuple(outputs["hsdf"].shape)}, in-image samples '
-          f'{100.0 * outputs["in_image"].float().mean():.1f}%, {seconds:.2f} s')
+    cfg = load_config(args)
+    # torch, mmengine and the plugin load here, after the arguments
+    from projects.HSDF_Lane.hsdf_lane.utils.geometry_check import check_geometry
+    worst = check_geometry(cfg)
     status = 'OK' if worst <= args.tolerance else 'FAILED'
     print(f'{status}: worst rendering error {worst:.2e} m (tolerance {args.tolerance:.0e} m)')
     if status != 'OK':

@@ -25,8 +25,6 @@ import os.path as osp
 import sys
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:  # `python tools/x.py` puts tools/, not the root, on sys.path
-    sys.path.insert(0, REPO_ROOT)
 
 # One BLAS thread per process (set before NumPy is imported): the evaluation's matrices are
 # small and every worker is a process of its own.

@@ -33,8 +33,6 @@ import zipfile
 from typing import Optional, Set
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
 
 SWITCHES_FILE = 'configs/_base_/models/hsdf-lane_official-switches.py'
 
