@@ -51,8 +51,8 @@ def test_the_tools_are_found():
         assert tool in TOOLS
 
 
-#: (tool, module beside it) imports still allowed: the evaluation benchmark's frame set
-SIBLING_IMPORTS = {('tools/benchmarks/benchmark_openlane_eval.py', 'openlane_eval_set')}
+#: (tool, module beside it) imports still allowed
+SIBLING_IMPORTS = set()
 
 
 def test_no_tool_edits_sys_path_or_imports_another_tool():

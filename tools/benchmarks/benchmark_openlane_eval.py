@@ -1,8 +1,8 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
 """Benchmark ``tools/eval_openlane.py`` against the official OpenLane kit, side by side.
 
-Writes an OpenLane-sized synthetic set (``openlane_eval_set.py``: about 280 KB of GT JSON
-per frame) plus official-format predictions, then runs the CLI end to end (a fresh process,
+Writes an OpenLane-sized synthetic set (``synthetic_openlane/eval_benchmark_set.py``: about
+280 KB of GT JSON per frame) plus official-format predictions, then runs the CLI end to end (a fresh process,
 JSON files on disk) for every ``--workers`` value, once untimed and then ``--repeats`` times,
 and reports the best and
 the median wall time, the median CPU time of all its processes (less sensitive than wall
@@ -51,8 +51,6 @@ from typing import NamedTuple, Sequence, Tuple
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 
-from openlane_eval_set import write_set  # noqa: E402  (tools/benchmarks/, the set)
-
 #: Official kit, QUOTED (docs/evaluation.md, 2-core machine); used only without --kit.
 KIT_QUOTED = {
     200: dict(seconds=(2.6, 2.9), gt_mb=55),
@@ -77,10 +75,10 @@ def _tree_rss_kb(pid: int) -> int:
 
 #: Runs the official kit in a fresh process: argv = kit dir, GT root, prediction root, list.
 KIT_RUNNER = r"""
-import argparse, json, sys, types
+import argparse, json, site, sys, types
 import numpy as np
 kit, gt_dir, pred_dir, test_list = sys.argv[1:5]
-sys.path.insert(0, kit)
+site.addsitedir(kit)  # the kit's folder: eval_3D_lane.py and its sibling modules
 if not hasattr(np, 'int'):  # removed in NumPy 1.24; the kit's MinCostFlow.py uses it
     np.int = int
 try:
@@ -283,6 +281,8 @@ def bench_set(args, work_dir: str, num_frames: int) -> list:
     """All rows of one set size: our settings, then the kit."""
     root = osp.join(work_dir, f'frames_{num_frames}')
     if not osp.isfile(osp.join(root, 'test_list.txt')):
+        # the generator package loads OpenCV: imported once a set is written, not for --help
+        from projects.HSDF_Lane.synthetic_openlane.eval_benchmark_set import write_set
         write_set(root, num_frames)
     size = _gt_megabytes(root)
     ours = osp.join(REPO_ROOT, 'tools', 'eval_openlane.py')

@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""The synthetic OpenLane-sized evaluation set of ``benchmark_openlane_eval.py``.
+"""The OpenLane-sized evaluation set of ``tools/benchmarks/benchmark_openlane_eval.py``.
 
 About 280 KB of GT JSON per frame: lanes of 500-1800 points in the Waymo camera frame running
 far beyond the visible range, 17-29 % of the points visible, ``uv`` sampled separately, plus
