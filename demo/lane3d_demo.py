@@ -9,11 +9,22 @@ Example::
 its ``file_path`` names the frame and its lanes are drawn as GT) or a small
 ``{"intrinsic": [[...]], "extrinsic": [[...]]}`` file. ``intrinsic`` is K of IMAGE as given.
 With ``--camera-convention ground2cam`` the ``extrinsic`` is the ground -> OpenCV camera
-transform instead of OpenLane's Waymo camera -> vehicle. Writes ``DIR/<image stem>.png`` (the
-4-panel figure of ``Lane3DLocalVisualizer``) and the official OpenLane prediction JSON
-``DIR/predictions/<file_path>.json`` (the writer of ``OpenLaneMetric(format_only=True)``),
-which ``tools/eval_openlane.py --pred-dir DIR/predictions`` scores. See
-``docs/inference_and_visualization.md``.
+transform instead of OpenLane's Waymo camera -> vehicle. ``--height-map`` adds the frame's GT
+height map (an ``.npy`` file of the data set, read as the config's ``LoadLaneHeightMap`` reads
+it), which adds the GT height and error panels. Writes ``DIR/<image stem>.png`` (the figure of
+``Lane3DLocalVisualizer``: only the panels there is content for) and the official OpenLane
+prediction JSON ``DIR/predictions/<file_path>.json`` (the writer of
+``OpenLaneMetric(format_only=True)``), which ``tools/eval_openlane.py --pred-dir
+DIR/predictions`` scores. See ``docs/inference_and_visualization.md``.
+
+The figures in ``docs/figures/`` are made on the synthetic set (after
+``python tools/create_synthetic_openlane.py --out-dir data/synthetic_openlane``) with a CPU-demo
+checkpoint, with GT (annotation JSON and height map) and without (camera-only JSON)::
+
+    F=segment-1070917154305331668_5135_000_5155_000_with_camera_labels/151910931128465899
+    python demo/lane3d_demo.py data/synthetic_openlane/images/validation/$F.jpg \
+        data/synthetic_openlane/lane3d_1000/validation/$F.json CONFIG CHECKPOINT \
+        --height-map data/synthetic_openlane/heightmap_validation/$F.npy --out-dir DIR
 
 mmcv, mmengine and the plugin (torch) are imported after the arguments are parsed.
 """
@@ -45,6 +56,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help='draw and write only lanes scored at least this')
     parser.add_argument('--color-by', choices=('category', 'instance', 'single'),
                         default='instance', help='colours of the predicted lanes')
+    parser.add_argument('--height-map', help='GT height map (.npy of the data set) of the frame: '
+                        'adds the GT height and error panels')
     parser.add_argument('--show', action='store_true', help='also open a window')
     return parser.parse_args(argv)
 
@@ -78,6 +91,24 @@ def gt_lanes(path: str, camera: dict):
                         labels=np.asarray(frame.categories, np.int64))
 
 
+def gt_height_map(path: str, cfg, bev_grid: dict):
+    """The GT height map of ``path`` on the model grid, read by the config's loader."""
+    from mmengine.structures import PixelData
+
+    from projects.HSDF_Lane.hsdf_lane.datasets.transforms import LoadLaneHeightMap
+    loader = dict(bev_grid=bev_grid)
+    for split in ('test_dataloader', 'val_dataloader'):
+        for step in cfg.get(split, {}).get('dataset', {}).get('pipeline', []):
+            if step.get('type') == 'LoadLaneHeightMap':
+                loader = {k: v for k, v in step.items() if k != 'type'}
+                break
+        if len(loader) > 1:
+            break
+    loader['bev_grid'] = bev_grid
+    maps = LoadLaneHeightMap(**loader).load(path)
+    return PixelData(height=maps['height'], mask=maps['mask'])
+
+
 def main(argv=None) -> dict:
     args = parse_args(argv)
     import mmcv
@@ -93,6 +124,8 @@ def main(argv=None) -> dict:
     gt = gt_lanes(args.camera_json, camera)
     if gt is not None:
         sample.gt_lanes_3d = gt
+    if args.height_map:
+        sample.gt_height_map = gt_height_map(args.height_map, model.cfg, model.bev_grid)
     lanes = sample.pred_lanes_3d
     keep = np.asarray(lanes.scores).reshape(-1) >= args.score_thr if 'scores' in lanes else \
         np.ones(len(lanes.points), bool)

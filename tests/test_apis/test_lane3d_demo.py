@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import cv2
@@ -28,7 +29,7 @@ def test_demo_with_openlane_json_is_scored_by_the_cli(setup, tmp_path):
     result = lane3d_demo.main([setup['image'], setup['json'], setup['config'], '--out-dir',
                                str(out_dir)])
     figure = cv2.imread(result['figure'])
-    assert figure.shape == (720, 1280, 3)
+    assert figure.shape[0] == 720 and figure.shape[2] == 3
     expected_json = out_dir / 'predictions' / (os.path.splitext(setup['file_path'])[0] + '.json')
     assert Path(result['prediction']) == expected_json
     with open(expected_json) as handle:
@@ -64,6 +65,36 @@ def test_demo_with_a_small_camera_file(setup, tmp_path):
         os.path.splitext(name)[0] + '.json')
     assert 'gt_lanes_3d' not in result['sample']
     assert np.asarray(cv2.imread(result['figure'])).any()
+
+
+def test_demo_with_a_gt_height_map_adds_its_panels(setup, tmp_path):
+    """--height-map attaches the GT map on the model grid: GT and error panels appear and the
+    figure is drawn without a matplotlib layout warning."""
+    from mmengine.config import Config
+
+    from projects.HSDF_Lane.hsdf_lane.structures.bev_grid import BEVGrid
+    grid = BEVGrid.from_cfg(Config.fromfile(setup['config']).model.bev_grid)
+    rows, cols = grid.shape
+    height = np.linspace(-1.0, 1.0, rows * cols, dtype=np.float32).reshape(rows, cols)
+    mask = np.ones((rows, cols), np.float32)
+    mask[0] = 0.0
+    path = tmp_path / 'height.npy'
+    np.save(path, np.stack([height, mask]))
+    with_map = tmp_path / 'with_map'
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', UserWarning)
+        result = lane3d_demo.main([setup['image'], setup['json'], setup['config'], '--out-dir',
+                                   str(with_map), '--height-map', str(path)])
+    gt_map = result['sample'].gt_height_map
+    np.testing.assert_allclose(np.asarray(gt_map.height)[0, 1:], height[1:])
+    assert np.asarray(gt_map.mask)[0, 0].max() == 0
+    without = lane3d_demo.main([setup['image'], setup['json'], setup['config'], '--out-dir',
+                                str(tmp_path / 'without')])
+    # two more columns (GT map, error map) make the figure wider
+    assert cv2.imread(result['figure']).shape[1] > cv2.imread(without['figure']).shape[1]
+    with pytest.raises(Exception, match='nope.npy'):
+        lane3d_demo.main([setup['image'], setup['json'], setup['config'], '--out-dir',
+                          str(tmp_path), '--height-map', str(tmp_path / 'nope.npy')])
 
 
 def test_demo_bad_camera_file(setup, tmp_path):

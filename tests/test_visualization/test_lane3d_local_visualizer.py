@@ -3,6 +3,7 @@
 import glob
 import math
 import os.path as osp
+import warnings
 
 import cv2
 import numpy as np
@@ -170,13 +171,72 @@ def test_add_datasample_writes_to_the_backends(tmp_path):
     sample = _sample([_lane(1.5, 0.3)], pred_height=np.zeros((40, 16)))
     vis.add_datasample('frame', np.zeros((*NET_SIZE, 3), np.uint8), sample, step=3)
     written = cv2.imread(str(tmp_path / 'vis_data' / 'vis_image' / 'frame_3.png'))
-    assert written.shape == (720, 1280, 3)
+    assert written.shape[0] == 720 and written.shape[2] == 3  # 9 inches at 80 dpi
     assert (written < 128).any()  # not a blank canvas
     vis.close()
     assert glob.glob(osp.join(str(tmp_path), '**', 'events.out.tfevents.*'), recursive=True)
     out_file = tmp_path / 'out.png'
     vis.add_datasample('frame', np.zeros((*NET_SIZE, 3), np.uint8), sample, out_file=str(out_file))
-    assert cv2.imread(str(out_file)).shape == (720, 1280, 3)
+    assert cv2.imread(str(out_file)).shape == written.shape
+
+
+def _texts(fig):
+    return [text.get_text() for ax in fig.axes for text in ax.texts]
+
+
+@pytest.mark.parametrize('maps,expected', [
+    (dict(pred_height=True, gt_height=True), ['height map (pred)', 'height map (GT)',
+                                              'error pred - GT']),
+    (dict(pred_height=True), ['height map (pred)']),
+    (dict(gt_height=True), ['height map (GT)']),
+    ({}, []),
+])
+def test_only_panels_with_content_and_no_layout_warning(visualizer, maps, expected):
+    """Height panels exist only for the maps given (error only with both), no panel is an
+    empty label, and the constrained layout is applied (any warning is an error here)."""
+    rows, cols = 40, 16
+    rng = np.random.default_rng(1)
+    pred = rng.uniform(-0.5, 0.5, (rows, cols)) if maps.get('pred_height') else None
+    gt = rng.uniform(-0.5, 0.5, (rows, cols)) if maps.get('gt_height') else None
+    sample = _sample([_lane(1.5, 0.3)], [_lane(-2.0, 0.1)] if gt is not None else (),
+                     pred_height=pred, gt_height=gt, gt_mask=np.ones((rows, cols)))
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        fig, info = visualizer.build_figure(np.zeros((*NET_SIZE, 3), np.uint8), sample)
+        drawn = visualizer.render(fig)
+    assert [ax.get_title() for ax in info['axes']['height']] == expected
+    assert set(info['colorbars']) == ({'height'} if expected else set()) | (
+        {'error'} if len(expected) == 3 else set())
+    assert _texts(fig) == []
+    # every panel got room: no axes collapsed, each at least an inch wide in the figure
+    for ax in [info['axes']['image'], info['axes']['lanes_3d'], info['axes']['bev'],
+               *info['axes']['height']]:
+        box = ax.get_position()
+        assert box.width * fig.get_figwidth() > 1.0 and box.height * fig.get_figheight() > 1.0
+    assert drawn.shape[0] == 720
+    # the figure is as wide as its columns: fewer maps, narrower figure
+    assert fig.get_figwidth() == pytest.approx(visualizer._layout(NET_SIZE, len(expected))[0]
+                                               .get_figwidth())
+
+
+def test_3d_view_scales_the_axes_in_metres(visualizer):
+    """x and y of the 3D view are equally scaled; z equally too or stretched by the factor
+    its label names."""
+    flat = _sample([_lane(1.5, 0.3)])
+    fig, info = visualizer.build_figure(np.zeros((*NET_SIZE, 3), np.uint8), flat)
+    ax = info['axes']['lanes_3d']
+    box = ax.get_box_aspect()
+    spans = [np.ptp(ax.get_xlim3d()), np.ptp(ax.get_ylim3d()), np.ptp(ax.get_zlim3d())]
+    assert box[0] / spans[0] == pytest.approx(box[1] / spans[1])
+    stretch = (box[2] / spans[2]) / (box[0] / spans[0])
+    label = ax.get_zlabel()
+    assert stretch == pytest.approx(round(stretch))
+    assert label == ('z (m)' if round(stretch) == 1 else f'z (m, x{round(stretch)})')
+    # a lane 10 m high needs no stretching in a window 8 m wide
+    steep = _lane(1.5, 0.0)
+    steep[:, 2] = np.linspace(0.0, 10.0, len(steep))
+    fig, info = visualizer.build_figure(np.zeros((*NET_SIZE, 3), np.uint8), _sample([steep]))
+    assert info['axes']['lanes_3d'].get_zlabel() == 'z (m)'
 
 
 def test_bad_input(visualizer):

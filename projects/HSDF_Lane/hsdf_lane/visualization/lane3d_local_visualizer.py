@@ -13,7 +13,7 @@ from mmengine.visualization import Visualizer
 from ..registry import VISUALIZERS
 from ..structures.bev_grid import BEVGrid
 from .lane_drawing import GT_COLOR, draw_lanes_on_image, intrinsic_for_image, lane_color
-from .lane_figure import plot_3d_lanes, plot_bev_lanes, plot_height_maps
+from .lane_figure import height_panels, plot_3d_lanes, plot_bev_lanes, plot_height_maps
 
 
 def _numpy(value) -> np.ndarray:
@@ -75,14 +75,16 @@ class Lane3DLocalVisualizer(Visualizer):
                  save_dir: Optional[str] = None,
                  bev_grid: Optional[dict] = None,
                  color_by: str = 'instance',
-                 figure_size: Sequence[float] = (16.0, 9.0),
+                 figure_height: float = 9.0,
                  dpi: int = 80,
                  line_width: int = 3,
                  **kwargs) -> None:
         super().__init__(name=name, vis_backends=vis_backends, save_dir=save_dir, **kwargs)
         lane_color(0, 1, color_by)  # validates color_by
         self.color_by = color_by
-        self.figure_size = tuple(float(v) for v in figure_size)
+        if figure_height <= 0:
+            raise ValueError(f'figure_height must be positive, got {figure_height}')
+        self.figure_height = float(figure_height)
         self.dpi = int(dpi)
         self.line_width = int(line_width)
         self.bev_grid = BEVGrid.from_cfg(bev_grid) if bev_grid is not None else None
@@ -144,29 +146,46 @@ class Lane3DLocalVisualizer(Visualizer):
             raise ValueError('Lane3DLocalVisualizer: image must be an (H, W, 3) RGB uint8 array, '
                              f'got {getattr(image, "shape", None)} {getattr(image, "dtype", None)}')
         drawn = self.draw_image_panel(image, data_sample, draw_gt, draw_pred, pred_score_thr)
-        fig = Figure(figsize=self.figure_size, dpi=self.dpi, layout='constrained')
-        spec = fig.add_gridspec(2, 12, height_ratios=(1.0, 1.15))
-        axes = dict(image=fig.add_subplot(spec[0, :8]),
-                    lanes_3d=fig.add_subplot(spec[0, 8:], projection='3d'),
-                    bev=fig.add_subplot(spec[1, :3]),
-                    height=[fig.add_subplot(spec[1, 3 + 3 * k:6 + 3 * k]) for k in range(3)])
-        axes['image'].imshow(drawn)
-        axes['image'].set_title(str(data_sample.metainfo.get('file_path', '')), fontsize=9)
-        axes['image'].set_axis_off()
         pred, labels = _lanes(data_sample, 'pred_lanes_3d', pred_score_thr) if draw_pred \
             else ([], [])
         colors = [lane_color(i, lab, self.color_by) for i, lab in enumerate(labels)]
         gt = _lanes(data_sample, 'gt_lanes_3d', 0.0)[0] if draw_gt else []
-        seg = _map(data_sample, 'pred_bev_maps', 'seg')
+        pred_height = _map(data_sample, 'pred_height_map', 'height') if draw_pred else None
+        gt_height = _map(data_sample, 'gt_height_map', 'height') if draw_gt else None
+        gt_mask = _map(data_sample, 'gt_height_map', 'mask') if draw_gt else None
+        maps = height_panels(pred_height, gt_height)
+
+        fig, spec = self._layout(image.shape, len(maps))
+        axes = dict(image=fig.add_subplot(spec[0, 0]),
+                    lanes_3d=fig.add_subplot(spec[1, 0], projection='3d'),
+                    bev=fig.add_subplot(spec[:, 1]),
+                    height=[fig.add_subplot(spec[:, 2 + k]) for k in range(len(maps))])
+        axes['image'].imshow(drawn)
+        axes['image'].set_title(str(data_sample.metainfo.get('file_path', '')), fontsize=8)
+        axes['image'].set_axis_off()
+        seg = _map(data_sample, 'pred_bev_maps', 'seg') if draw_pred else None
         plot_bev_lanes(axes['bev'], self.bev_grid, pred, colors, gt, GT_COLOR,
                        seg_prob=None if seg is None else 1.0 / (1.0 + np.exp(-seg)))
         plot_3d_lanes(axes['lanes_3d'], pred, colors, gt, GT_COLOR, grid=self.bev_grid)
-        pred_height = _map(data_sample, 'pred_height_map', 'height')
-        gt_height = _map(data_sample, 'gt_height_map', 'height') if draw_gt else None
-        gt_mask = _map(data_sample, 'gt_height_map', 'mask') if draw_gt else None
         bars = plot_height_maps(fig, axes['height'], self.bev_grid, pred_height, gt_height,
                                 gt_mask)
         return fig, dict(image=drawn, colorbars=bars, axes=axes)
+
+    def _layout(self, image_shape: Sequence[int], num_maps: int) -> Tuple[Figure, Any]:
+        """Figure and grid: image over 3D view on the left, BEV and ``num_maps`` height maps
+        as full-height columns on the right, each column as wide as its content needs."""
+        height = self.figure_height
+        grid = self.bev_grid
+        image_width = max(6.0, 0.5 * height * image_shape[1] / image_shape[0])
+        # a BEV column: the grid window to scale over the figure height, plus its axis labels
+        window = (grid.lateral_range[1] - grid.lateral_range[0]) / \
+            (grid.forward_range[1] - grid.forward_range[0])
+        column = max(1.8, 0.8 * height * window) + 0.6
+        bars = (num_maps > 0) + (num_maps == 3)
+        widths = [image_width, column + 0.3] + [column + 0.5 * bars / max(num_maps, 1)] * num_maps
+        fig = Figure(figsize=(sum(widths), height), dpi=self.dpi, layout='constrained')
+        return fig, fig.add_gridspec(2, 2 + num_maps, width_ratios=widths,
+                                     height_ratios=(1.0, 1.0))
 
     @staticmethod
     def render(fig: Figure) -> np.ndarray:
