@@ -49,11 +49,14 @@ def _map(sample, field: str, key: str) -> Optional[np.ndarray]:
 class Lane3DLocalVisualizer(Visualizer):
     """Draws one frame as the paper's qualitative figures do, for any mmengine vis backend.
 
-    Panels: (1) the image with the predicted lanes projected (coloured by ``color_by``) and the
-    GT lanes (red, dashed); (2) BEV lanes, prediction vs GT, over the grid window (with the
-    predicted lane probability behind them when the sample has ``pred_bev_maps``); (3) a 3D
-    plot of the lanes; (4) predicted height map, GT height map and the error map masked by the
-    valid GT cells, with colour bars in metres. See ``docs/inference_and_visualization.md``.
+    Only the panels there is content for are laid out. Left column: the image with the
+    predicted lanes projected (coloured by ``color_by``) and the GT lanes (red, dashed), over a
+    3D view of the lanes (x and y equally scaled in metres; z too unless its range is too small
+    to see, then stretched by the factor its label names). Right, as full-height columns drawn
+    to scale: the BEV lanes, prediction vs GT when there is GT (over the predicted lane
+    probability when the sample has ``pred_bev_maps``), then the predicted height map and,
+    when the sample has one, the GT height map (valid cells) and the error map, with colour
+    bars in metres. See ``docs/inference_and_visualization.md``.
 
     Args:
         name (str): instance name. Defaults to ``'visualizer'``.
@@ -63,8 +66,9 @@ class Lane3DLocalVisualizer(Visualizer):
             the inference API set it from the model (:meth:`set_bev_grid`).
         color_by (str): prediction colours: ``'instance'`` (default; the BEV head predicts no
             category, every lane gets the post-processor's label), ``'category'`` or ``'single'``.
-        figure_size (tuple[float, float]): figure size in inches. Defaults to (16, 9).
-        dpi (int): figure resolution. Defaults to 80 (a 1280 x 720 figure).
+        figure_height (float): figure height in inches; the width follows from the panels
+            drawn. Defaults to 9.
+        dpi (int): figure resolution. Defaults to 80 (720 pixels high).
         line_width (int): width in pixels of predicted lanes on an image up to 1000 px wide,
             proportionally more on larger ones (GT: half, at least 1).
     """
@@ -123,7 +127,7 @@ class Lane3DLocalVisualizer(Visualizer):
     def build_figure(self, image: np.ndarray, data_sample, draw_gt: bool = True,
                      draw_pred: bool = True,
                      pred_score_thr: float = 0.0) -> Tuple[Figure, Dict[str, Any]]:
-        """The 4-panel figure of one frame (not rendered yet).
+        """The figure of one frame (not rendered yet).
 
         Args:
             image (np.ndarray): (H, W, 3) RGB uint8 camera image of the frame, any size.
