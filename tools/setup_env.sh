@@ -7,7 +7,7 @@
 #   --current-python   install into the interpreter named by $PYTHON (default: python3), e.g. an
 #                      existing conda env on a GPU machine that already has torch and mmcv.
 #
-# Order and pins follow docs/ENVIRONMENT.md of the project: torch (CPU wheel unless a torch is
+# Order and pins (explained in docs/get_started.md): torch (CPU wheel unless a torch is
 # already installed) -> build tools + numpy + headless OpenCV -> mmcv 2.1.0 built with ops
 # (wheel cached in $HSDF_WHEEL_CACHE, built only when missing) -> mmengine, mmdet, mmdet3d runtime
 # deps -> mmdet3d --no-deps -> headless OpenCV reinstall -> the plugin (editable, --no-deps).

@@ -84,8 +84,8 @@ def split_from_list(split_list: str, data_root: str) -> str:
     path = osp.join(data_root, LIST_FOLDER, f'{split}.txt')
     if not osp.isfile(path):
         raise SystemExit(f'--split-list {split_list}: no frame list {path} (make the split with '
-                         'tools/create_synthetic_openlane.py --split-name, docs/data_preparation'
-                         '.md)')
+                         'tools/create_synthetic_openlane.py --split-name, '
+                         'docs/data_preparation.md)')
     return split
 
 
