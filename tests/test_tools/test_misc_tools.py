@@ -75,6 +75,20 @@ def test_analyze_logs(tmp_path):
         analyze_logs.main(['plot_curve', log, '--keys', 'nothing', '--out', str(out)])
 
 
+def test_plot_curve_without_out_on_a_headless_machine(tmp_path):
+    """No display, no --out: the curves go to curves.png next to the log, and it says so."""
+    log = _write_log(tmp_path / 'scalars.json')
+    env = {k: v for k, v in os.environ.items() if k not in ('DISPLAY', 'WAYLAND_DISPLAY')}
+    env['MPLBACKEND'] = 'Agg'
+    proc = subprocess.run([sys.executable, 'tools/analysis_tools/analyze_logs.py', 'plot_curve',
+                           log, '--keys', 'loss'], cwd=REPO_ROOT, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    written = tmp_path / 'curves.png'
+    assert 'cannot open a window' in proc.stdout and str(written) in proc.stdout
+    assert cv2.imread(str(written)).shape[1] == 500  # 1 panel x 5 in x 100 dpi
+
+
 @pytest.mark.parametrize('model_base, expected', [('hsdf-lane_r50.py', 28348082),
                                                   ('hsdf-lane_r50-fpn.py', 31253522)])
 def test_thop_style_parameters_match_the_papers_table(model_base, expected):

@@ -12,6 +12,9 @@ The interface is mmdet3d's ``tools/analysis_tools/analyze_logs.py``::
 lines with ``epoch``, ``iter``, ``step`` (global iteration), ``time`` and the losses, validation
 lines with the metrics (``openlane/F1``, ``height_map/MAE``, ...) at ``step`` = epoch.
 Each key gets its own panel: training keys over the iteration, validation keys over the epoch.
+Without ``--out`` the curves open in a window; where matplotlib has no interactive backend
+(no display, e.g. over SSH or in CI) they are written to ``curves.png`` next to the first log
+instead, and the tool prints where.
 """
 import argparse
 import json
@@ -58,12 +61,25 @@ def curve(records: Dict[str, List[dict]], key: str):
     return np.asarray(x, float), np.asarray(y, float), 'epoch' if split == 'val' else 'iteration'
 
 
+#: matplotlib backends that cannot open a window.
+NON_INTERACTIVE = ('agg', 'cairo', 'pdf', 'pgf', 'ps', 'svg', 'template')
+
+
 def plot_curve(args: argparse.Namespace) -> str:
-    """One panel per key, one line per log; writes ``args.out`` (or shows it)."""
+    """One panel per key, one line per log; writes ``args.out`` or shows the figure.
+
+    Returns:
+        str: the file written, None when the figure was shown in a window.
+    """
     import matplotlib
     if args.out:
         matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    out = args.out
+    if not out and plt.get_backend().lower() in NON_INTERACTIVE:
+        out = osp.join(osp.dirname(osp.abspath(args.json_logs[0])), 'curves.png')
+        print(f'matplotlib backend {plt.get_backend()!r} cannot open a window (no display); '
+              f'writing the curves to a file instead (--out chooses it)')
 
     logs = [load_json_log(path) for path in args.json_logs]
     legends = args.legend or [osp.basename(osp.dirname(osp.dirname(osp.abspath(path))))
@@ -90,13 +106,13 @@ def plot_curve(args: argparse.Namespace) -> str:
     if args.title:
         fig.suptitle(args.title)
     fig.tight_layout()
-    if args.out:
-        fig.savefig(args.out, dpi=100)
-        print(f'saved the curves to {args.out}')
+    if out:
+        fig.savefig(out, dpi=100)
+        print(f'saved the curves to {out}')
     else:
         plt.show()
     plt.close(fig)
-    return args.out
+    return out
 
 
 def cal_train_time(args: argparse.Namespace) -> List[dict]:
@@ -135,7 +151,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     plot.add_argument('--legend', nargs='+', help='legend of each log')
     plot.add_argument('--backend', help='matplotlib backend (default: Agg with --out)')
     plot.add_argument('--style', default='default', help='matplotlib style')
-    plot.add_argument('--out', help='output image file (shown in a window without it)')
+    plot.add_argument('--out', help='output image file (without it: a window, or curves.png next '
+                      'to the first log where no window can open)')
     train_time = sub.add_parser('cal_train_time', help='compute the time per iteration')
     train_time.add_argument('json_logs', nargs='+', help='path of the JSON logs')
     train_time.add_argument('--include-outliers', action='store_true',
