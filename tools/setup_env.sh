@@ -131,8 +131,8 @@ step "test tools"
 
 step "the HSDF-Lane plugin (editable)"
 # compat mode: a plain path entry in a .pth file. The default (strict finder) mode installs an
-# import hook that loads pathlib, urllib and re at *every* interpreter start (9 ms in
-# python -X importtime here, paid by every tool, tools/eval_openlane.py included).
+# import hook that loads pathlib, urllib and re at *every* interpreter start (see
+# python -X importtime; paid by every tool, tools/eval_openlane.py included).
 "${PIPC[@]}" --no-deps --no-build-isolation -e "${REPO_ROOT}" \
   --config-settings editable_mode=compat
 

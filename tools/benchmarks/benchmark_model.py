@@ -22,10 +22,9 @@ its CUDA deformable-attention op, mmdet's ResNet-50 where torchvision cannot be 
 ``train=False`` so its 2D head is not run) and timed in the same rounds as our paths on the same
 image and camera: its forward, split into backbone, heatmap head, transformer and lane head (the
 children it calls), the rest of its forward counted as view transform. Without it, the figures
-printed next to ours are quoted from docs/benchmarks.md "Model" (a quiet 2-core machine,
-2 threads: official base 8.93 s, FPN 4.15 s; ours before this path 12.10 s / 4.64 s with the
-paper switches, base 10.94 s with the official switches) and labelled as such, with the exact
-and fast latencies they imply at the wall-time ratios measured here.
+printed next to ours are the ones of docs/benchmarks.md "Model" (``QUOTED``: the official
+model and ours before this path, with the paper and the official switches) and labelled as
+such, with the exact and fast latencies they imply at the wall-time ratios of this run.
 
 On a GPU (``--device cuda``) every stage boundary synchronises the device, and ``--fp16``
 runs every path under ``torch.autocast(float16)``; ``tools/benchmarks/gpu_check.sh`` uses the

@@ -14,7 +14,7 @@ model, load average, versions); the last repeats the load average at the end.
 Timed processes run as Python runs on a user's machine: bytecode caching allowed and the
 caches of our evaluation package, the kit and a ``--baseline`` checkout written before the
 timing (a ``PYTHONDONTWRITEBYTECODE`` of the calling shell is dropped for them; with it, every
-run would compile the sources again, ~27 ms for our package).
+run would compile the sources again).
 
 The speed-up is over the official kit **measured in the same run** when ``--kit DIR`` names a
 checkout of the kit's ``lane3d`` folder (``eval_3D_lane.py`` and ``utils/``; it is run

@@ -94,7 +94,8 @@ def _torchvision_stand_in(error: Exception) -> types.ModuleType:
 
 
 def _install_dependencies() -> Dict[str, str]:
-    """Make the official imports work on this machine; returns what was substituted.
+    """Make the official imports work without its CUDA op and torchvision; returns what was
+    substituted.
 
     Idempotent: a second call finds its own stand-ins (marked ``__hsdf_lane_stand_in__``)."""
     notes = {}

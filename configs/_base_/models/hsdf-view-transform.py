@@ -2,7 +2,7 @@
 # Paper settings: theta 5 deg, delta_z 1.5 m, uniform placement (eq. 3), learnable tau0 = 0.3,
 # eikonal normalised per valid GT cell (eq. S12). The official-code switches are
 # placement='fixed_spacing', projection_convention='official', learnable_tau=False and
-# loss_eikonal.reduction='pair_mean' (see the README's "paper vs official" table).
+# loss_eikonal.reduction='pair_mean' (see docs/paper_vs_official.md).
 # lambda_geo = 10 and lambda_eik = 0.1 give the loss weights 10, 10 and 10 * 0.1.
 view_transform = dict(
     type='HSDFViewTransform',

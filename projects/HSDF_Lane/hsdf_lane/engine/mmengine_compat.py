@@ -25,8 +25,9 @@ and applies none when the environment variable ``HSDF_LANE_MMENGINE_COMPAT=0`` i
    in ``MODEL_WRAPPERS`` in any case), which drops ``device_ids`` for CPU modules, the
    Runner's default DDP wrapper.
 
-mmengine 0.11 does not exist yet: when it does, check whether it still needs the fixes and
-move the bound in :func:`needed_fixes`.
+Both breakages are checked against mmengine 0.10.7, the newest 0.10 release; the fixes apply
+to every mmengine below :data:`MMENGINE_FIXED`. For a later release, check whether it still
+needs them and move that bound.
 """
 import inspect
 import os
@@ -49,7 +50,7 @@ from ..registry import MODEL_WRAPPERS
 
 TRUST_ENV = 'HSDF_LANE_TRUST_CHECKPOINTS'
 COMPAT_ENV = 'HSDF_LANE_MMENGINE_COMPAT'
-#: First mmengine version not known to need the fixes (none released yet).
+#: First mmengine version the fixes are not applied to (later releases are not checked).
 MMENGINE_FIXED = '0.11.0'
 _ORIGINAL_INIT_DIST_PYTORCH = dist_utils._init_dist_pytorch
 _DDP_HAS_FORWARD_SYNC_BUFFERS = 'forward_sync_buffers' in inspect.signature(
