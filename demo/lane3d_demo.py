@@ -17,14 +17,26 @@ prediction JSON ``DIR/predictions/<file_path>.json`` (the writer of
 ``OpenLaneMetric(format_only=True)``), which ``tools/eval_openlane.py --pred-dir
 DIR/predictions`` scores. See ``docs/inference_and_visualization.md``.
 
-The figures in ``docs/figures/`` are made on the synthetic set (after
-``python tools/create_synthetic_openlane.py --out-dir data/synthetic_openlane``) with a CPU-demo
-checkpoint, with GT (annotation JSON and height map) and without (camera-only JSON)::
+The figures of ``docs/figures/`` (a frame of the synthetic validation split, the CPU-demo
+config, a short training run; training is not seeded, so another run draws other lanes)::
 
-    F=segment-1070917154305331668_5135_000_5155_000_with_camera_labels/151910931128465899
-    python demo/lane3d_demo.py data/synthetic_openlane/images/validation/$F.jpg \
-        data/synthetic_openlane/lane3d_1000/validation/$F.json CONFIG CHECKPOINT \
-        --height-map data/synthetic_openlane/heightmap_validation/$F.npy --out-dir DIR
+    python tools/create_synthetic_openlane.py --out-dir data/synthetic_openlane \
+        --num-train 160 --num-val 8 --seed 0
+    C=configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py
+    OMP_NUM_THREADS=1 python tools/train.py $C --work-dir work_dirs/demo_fig \
+        --cfg-options train_cfg.max_epochs=4
+    D=data/synthetic_openlane
+    F=segment-5699413736014242451_8007_000_8027_000_with_camera_labels/158009080868553695
+    # with GT (lanes of the annotation JSON, GT height map): lane3d_demo_synthetic_gt.png
+    python demo/lane3d_demo.py $D/images/validation/$F.jpg $D/lane3d_1000/validation/$F.json \
+        $C work_dirs/demo_fig/epoch_4.pth --height-map $D/heightmap_validation/$F.npy \
+        --out-dir work_dirs/fig_gt
+    # without GT (only the camera of the JSON): lane3d_demo_synthetic_no_gt.png
+    python demo/lane3d_demo.py $D/images/validation/$F.jpg $D/lane3d_1000/validation/$F.json \
+        $C work_dirs/demo_fig/epoch_4.pth --no-gt --out-dir work_dirs/fig_no_gt
+    # random weights (no CHECKPOINT; --seed 0): lane3d_demo_synthetic_random_weights.png
+    python demo/lane3d_demo.py $D/images/validation/$F.jpg $D/lane3d_1000/validation/$F.json \
+        $C --out-dir work_dirs/fig_random
 
 mmcv, mmengine and the plugin (torch) are imported after the arguments are parsed.
 """
@@ -42,7 +54,8 @@ if REPO_ROOT not in sys.path:  # `python demo/x.py` puts demo/, not the root, on
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('image', help='camera image (any size)')
     parser.add_argument('camera_json', help='OpenLane annotation JSON or {"intrinsic", '
                         '"extrinsic"} file')
@@ -56,8 +69,12 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help='draw and write only lanes scored at least this')
     parser.add_argument('--color-by', choices=('category', 'instance', 'single'),
                         default='instance', help='colours of the predicted lanes')
+    parser.add_argument('--no-gt', action='store_true',
+                        help='use only the camera of CAMERA_JSON: no GT lanes, no file_path')
     parser.add_argument('--height-map', help='GT height map (.npy of the data set) of the frame: '
                         'adds the GT height and error panels')
+    parser.add_argument('--seed', type=int, default=0,
+                        help='random seed of the weights when no CHECKPOINT is given')
     parser.add_argument('--show', action='store_true', help='also open a window')
     return parser.parse_args(argv)
 
@@ -117,6 +134,11 @@ def main(argv=None) -> dict:
     from projects.HSDF_Lane.hsdf_lane.evaluation.functional import write_pred_frame
     from projects.HSDF_Lane.hsdf_lane.visualization import Lane3DLocalVisualizer
     camera = read_camera(args.camera_json)
+    if args.no_gt:
+        camera = dict(intrinsic=camera['intrinsic'], extrinsic=camera['extrinsic'])
+    if args.checkpoint is None:
+        from mmengine.runner import set_random_seed
+        set_random_seed(args.seed)
     model = init_lane_model(args.config, args.checkpoint, device=args.device)
     sample = inference_lane3d(model, args.image, camera['intrinsic'], camera['extrinsic'],
                               camera_convention=args.camera_convention,

@@ -65,6 +65,12 @@ def test_demo_with_a_small_camera_file(setup, tmp_path):
         os.path.splitext(name)[0] + '.json')
     assert 'gt_lanes_3d' not in result['sample']
     assert np.asarray(cv2.imread(result['figure'])).any()
+    # --no-gt with the annotation JSON: its camera only, so the same prediction and figure
+    only_camera = lane3d_demo.main([setup['image'], setup['json'], setup['config'], '--out-dir',
+                                    str(tmp_path / 'no_gt'), '--color-by', 'category',
+                                    '--no-gt'])
+    assert 'gt_lanes_3d' not in only_camera['sample']
+    np.testing.assert_array_equal(cv2.imread(only_camera['figure']), cv2.imread(result['figure']))
 
 
 def test_demo_with_a_gt_height_map_adds_its_panels(setup, tmp_path):

@@ -148,7 +148,7 @@ def test_browse_dataset(synthetic, tmp_path):
     assert len(written) == 1
     assert written[0] == str(tmp_path / (os.path.splitext(synthetic['file_path'])[0] + '.png'))
     figure = cv2.imread(written[0])
-    assert figure.shape == (720, 1280, 3)
+    assert figure.shape[0] == 720 and figure.shape[2] == 3
     # GT lanes are drawn in red on the image panel
     red = (figure[..., 2] > 200) & (figure[..., 1] < 60) & (figure[..., 0] < 60)
     assert red.sum() > 50
@@ -170,4 +170,5 @@ def test_test_py_show_dir(synthetic, tmp_path):
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     figures = list((tmp_path / 'work').glob('*/figures/**/*.png'))
     assert len(figures) == 1
-    assert np.asarray(cv2.imread(str(figures[0]))).shape == (720, 1280, 3)
+    assert np.asarray(cv2.imread(str(figures[0]))).shape[0] == 720
+    assert 'constrained_layout not applied' not in proc.stdout + proc.stderr

@@ -165,7 +165,9 @@ class Lane3DLocalVisualizer(Visualizer):
                     bev=fig.add_subplot(spec[:, 1]),
                     height=[fig.add_subplot(spec[:, 2 + k]) for k in range(len(maps))])
         axes['image'].imshow(drawn)
-        axes['image'].set_title(str(data_sample.metainfo.get('file_path', '')), fontsize=8)
+        # folder and frame on two lines: an OpenLane path is wider than the image
+        head, _, tail = str(data_sample.metainfo.get('file_path', '')).rpartition('/')
+        axes['image'].set_title(f'{head}/\n{tail}' if head else tail, fontsize=8)
         axes['image'].set_axis_off()
         seg = _map(data_sample, 'pred_bev_maps', 'seg') if draw_pred else None
         plot_bev_lanes(axes['bev'], self.bev_grid, pred, colors, gt, GT_COLOR,

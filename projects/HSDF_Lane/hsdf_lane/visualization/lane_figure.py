@@ -119,7 +119,7 @@ def plot_3d_lanes(ax: Axes, pred_lanes: Sequence[np.ndarray],
         ax.set_zlim(z_low, z_high)
         ax.set_box_aspect((grid.lateral_range[1] - grid.lateral_range[0],
                            grid.forward_range[1] - grid.forward_range[0],
-                           (z_high - z_low) * stretch), zoom=1.2)
+                           (z_high - z_low) * stretch), zoom=1.05)
     ax.view_init(elev=25.0, azim=-40.0)
     ax.zaxis.set_major_locator(MaxNLocator(3))
     ax.set_xlabel('x (m)', fontsize=8)
