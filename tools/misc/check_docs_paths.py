@@ -4,7 +4,8 @@
 Scans README.md and the files under demo/, docs/, projects/, configs/, tools/ and tests/ (text
 files of the suffixes below) for ``docs/<path>`` citations (a ``#anchor`` is dropped; a
 citation inside a URL or another path such as ``mmengine/docs/x`` is not one) and checks each
-against the repository root. Exit status 1 and one ``file:line: path`` per dangling citation,
+against the repository root, and every relative Markdown link target (``](figures/x.png)``,
+``](evaluation.md#anchor)``) of a ``.md`` file against the file's folder. Exit status 1 and one ``file:line: path`` per dangling citation,
 0 when every cited path exists.
 
 Usage:
@@ -22,6 +23,8 @@ SCANNED = ('README.md', 'demo', 'docs', 'projects', 'configs', 'tools', 'tests')
 SUFFIXES = ('.py', '.md', '.sh', '.txt', '.cfg', '.toml', '.yml', '.yaml', '.json', '.in')
 # docs/ not preceded by a path or URL character; the path ends before spaces, quotes, brackets
 CITATION = re.compile(r'(?<![\w./-])docs/[\w./-]*[\w/]')
+# a Markdown link or image target; URLs and pure anchors are left out below
+LINK = re.compile(r'\]\(([^)\s#]+)')
 
 
 def citations(text: str) -> List[Tuple[int, str]]:
@@ -30,6 +33,17 @@ def citations(text: str) -> List[Tuple[int, str]]:
     for number, line in enumerate(text.splitlines(), 1):
         for match in CITATION.finditer(line):
             found.append((number, match.group(0).rstrip('/') or match.group(0)))
+    return found
+
+
+def relative_links(text: str) -> List[Tuple[int, str]]:
+    """(line number, target) of every relative Markdown link in ``text`` (anchor dropped)."""
+    found = []
+    for number, line in enumerate(text.splitlines(), 1):
+        for match in LINK.finditer(line):
+            target = match.group(1)
+            if not re.match(r'^[a-z][a-z0-9+.-]*:', target):  # not http:, mailto:, ...
+                found.append((number, target))
     return found
 
 
@@ -56,7 +70,11 @@ def dangling(root: str, paths: Iterable[str] = SCANNED) -> List[str]:
         for number, cited in citations(text):
             if not osp.exists(osp.join(root, cited)):
                 missing.append(f'{osp.relpath(file, root)}:{number}: {cited}')
-    return missing
+        if file.endswith('.md'):
+            for number, target in relative_links(text):
+                if not osp.exists(osp.join(osp.dirname(file), target)):
+                    missing.append(f'{osp.relpath(file, root)}:{number}: {target}')
+    return list(dict.fromkeys(missing))  # a README link to docs/ is both kinds
 
 
 def main(argv=None) -> int:
