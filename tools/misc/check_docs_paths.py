@@ -5,8 +5,8 @@ Scans README.md and the files under demo/, docs/, projects/, configs/, tools/ an
 files of the suffixes below) for ``docs/<path>`` citations (a ``#anchor`` is dropped; a
 citation inside a URL or another path such as ``mmengine/docs/x`` is not one) and checks each
 against the repository root, and every relative Markdown link target (``](figures/x.png)``,
-``](evaluation.md#anchor)``) of a ``.md`` file against the file's folder. Exit status 1 and one ``file:line: path`` per dangling citation,
-0 when every cited path exists.
+``](evaluation.md#anchor)``) of a ``.md`` file against the file's folder. Exit status 1 and
+one ``file:line: path`` per dangling citation, 0 when every cited path exists.
 
 Usage:
     python tools/misc/check_docs_paths.py [--root DIR] [PATH ...]
