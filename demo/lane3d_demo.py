@@ -9,11 +9,34 @@ Example::
 its ``file_path`` names the frame and its lanes are drawn as GT) or a small
 ``{"intrinsic": [[...]], "extrinsic": [[...]]}`` file. ``intrinsic`` is K of IMAGE as given.
 With ``--camera-convention ground2cam`` the ``extrinsic`` is the ground -> OpenCV camera
-transform instead of OpenLane's Waymo camera -> vehicle. Writes ``DIR/<image stem>.png`` (the
-4-panel figure of ``Lane3DLocalVisualizer``) and the official OpenLane prediction JSON
-``DIR/predictions/<file_path>.json`` (the writer of ``OpenLaneMetric(format_only=True)``),
-which ``tools/eval_openlane.py --pred-dir DIR/predictions`` scores. See
-``docs/inference_and_visualization.md``.
+transform instead of OpenLane's Waymo camera -> vehicle. ``--height-map`` adds the frame's GT
+height map (an ``.npy`` file of the data set, read as the config's ``LoadLaneHeightMap`` reads
+it), which adds the GT height and error panels. Writes ``DIR/<image stem>.png`` (the figure of
+``Lane3DLocalVisualizer``: only the panels there is content for) and the official OpenLane
+prediction JSON ``DIR/predictions/<file_path>.json`` (the writer of
+``OpenLaneMetric(format_only=True)``), which ``tools/eval_openlane.py --pred-dir
+DIR/predictions`` scores. See ``docs/inference_and_visualization.md``.
+
+The figures of ``docs/figures/`` (a frame of the synthetic validation split, the CPU-demo
+config, a short training run; training is not seeded, so another run draws other lanes)::
+
+    python tools/create_synthetic_openlane.py --out-dir data/synthetic_openlane \
+        --num-train 160 --num-val 8 --seed 0
+    C=configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py
+    OMP_NUM_THREADS=1 python tools/train.py $C --work-dir work_dirs/demo_fig \
+        --cfg-options train_cfg.max_epochs=4
+    D=data/synthetic_openlane
+    F=segment-5699413736014242451_8007_000_8027_000_with_camera_labels/158009080868553695
+    # with GT (lanes of the annotation JSON, GT height map): lane3d_demo_synthetic_gt.png
+    python demo/lane3d_demo.py $D/images/validation/$F.jpg $D/lane3d_1000/validation/$F.json \
+        $C work_dirs/demo_fig/epoch_4.pth --height-map $D/heightmap_validation/$F.npy \
+        --out-dir work_dirs/fig_gt
+    # without GT (only the camera of the JSON): lane3d_demo_synthetic_no_gt.png
+    python demo/lane3d_demo.py $D/images/validation/$F.jpg $D/lane3d_1000/validation/$F.json \
+        $C work_dirs/demo_fig/epoch_4.pth --no-gt --out-dir work_dirs/fig_no_gt
+    # random weights (no CHECKPOINT; --seed 0): lane3d_demo_synthetic_random_weights.png
+    python demo/lane3d_demo.py $D/images/validation/$F.jpg $D/lane3d_1000/validation/$F.json \
+        $C --out-dir work_dirs/fig_random
 
 mmcv, mmengine and the plugin (torch) are imported after the arguments are parsed.
 """
@@ -26,7 +49,8 @@ import numpy as np
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('image', help='camera image (any size)')
     parser.add_argument('camera_json', help='OpenLane annotation JSON or {"intrinsic", '
                         '"extrinsic"} file')
@@ -40,6 +64,12 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help='draw and write only lanes scored at least this')
     parser.add_argument('--color-by', choices=('category', 'instance', 'single'),
                         default='instance', help='colours of the predicted lanes')
+    parser.add_argument('--no-gt', action='store_true',
+                        help='use only the camera of CAMERA_JSON: no GT lanes, no file_path')
+    parser.add_argument('--height-map', help='GT height map (.npy of the data set) of the frame: '
+                        'adds the GT height and error panels')
+    parser.add_argument('--seed', type=int, default=0,
+                        help='random seed of the weights when no CHECKPOINT is given')
     parser.add_argument('--show', action='store_true', help='also open a window')
     return parser.parse_args(argv)
 
@@ -73,6 +103,24 @@ def gt_lanes(path: str, camera: dict):
                         labels=np.asarray(frame.categories, np.int64))
 
 
+def gt_height_map(path: str, cfg, bev_grid: dict):
+    """The GT height map of ``path`` on the model grid, read by the config's loader."""
+    from mmengine.structures import PixelData
+
+    from projects.HSDF_Lane.hsdf_lane.datasets.transforms import LoadLaneHeightMap
+    loader = dict(bev_grid=bev_grid)
+    for split in ('test_dataloader', 'val_dataloader'):
+        for step in cfg.get(split, {}).get('dataset', {}).get('pipeline', []):
+            if step.get('type') == 'LoadLaneHeightMap':
+                loader = {k: v for k, v in step.items() if k != 'type'}
+                break
+        if len(loader) > 1:
+            break
+    loader['bev_grid'] = bev_grid
+    maps = LoadLaneHeightMap(**loader).load(path)
+    return PixelData(height=maps['height'], mask=maps['mask'])
+
+
 def main(argv=None) -> dict:
     args = parse_args(argv)
     import mmcv
@@ -81,6 +129,11 @@ def main(argv=None) -> dict:
     from projects.HSDF_Lane.hsdf_lane.evaluation.functional import write_pred_frame
     from projects.HSDF_Lane.hsdf_lane.visualization import Lane3DLocalVisualizer
     camera = read_camera(args.camera_json)
+    if args.no_gt:
+        camera = dict(intrinsic=camera['intrinsic'], extrinsic=camera['extrinsic'])
+    if args.checkpoint is None:
+        from mmengine.runner import set_random_seed
+        set_random_seed(args.seed)
     model = init_lane_model(args.config, args.checkpoint, device=args.device)
     sample = inference_lane3d(model, args.image, camera['intrinsic'], camera['extrinsic'],
                               camera_convention=args.camera_convention,
@@ -88,6 +141,8 @@ def main(argv=None) -> dict:
     gt = gt_lanes(args.camera_json, camera)
     if gt is not None:
         sample.gt_lanes_3d = gt
+    if args.height_map:
+        sample.gt_height_map = gt_height_map(args.height_map, model.cfg, model.bev_grid)
     lanes = sample.pred_lanes_3d
     keep = np.asarray(lanes.scores).reshape(-1) >= args.score_thr if 'scores' in lanes else \
         np.ones(len(lanes.points), bool)

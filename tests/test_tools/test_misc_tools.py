@@ -86,6 +86,20 @@ def test_analyze_logs(tmp_path):
         analyze_logs.main(['plot_curve', log, '--keys', 'nothing', '--out', str(out)])
 
 
+def test_plot_curve_without_out_on_a_headless_machine(tmp_path):
+    """No display, no --out: the curves go to curves.png next to the log, and it says so."""
+    log = _write_log(tmp_path / 'scalars.json')
+    env = {k: v for k, v in os.environ.items() if k not in ('DISPLAY', 'WAYLAND_DISPLAY')}
+    env['MPLBACKEND'] = 'Agg'
+    proc = subprocess.run([sys.executable, 'tools/analysis_tools/analyze_logs.py', 'plot_curve',
+                           log, '--keys', 'loss'], cwd=REPO_ROOT, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    written = tmp_path / 'curves.png'
+    assert 'cannot open a window' in proc.stdout and str(written) in proc.stdout
+    assert cv2.imread(str(written)).shape[1] == 500  # 1 panel x 5 in x 100 dpi
+
+
 @pytest.mark.parametrize('model_base, expected', [('hsdf-lane_r50.py', 28348082),
                                                   ('hsdf-lane_r50-fpn.py', 31253522)])
 def test_thop_style_parameters_match_the_papers_table(model_base, expected):
@@ -154,7 +168,7 @@ def test_browse_dataset(synthetic, tmp_path):
     assert len(written) == 1
     assert written[0] == str(tmp_path / (os.path.splitext(synthetic['file_path'])[0] + '.png'))
     figure = cv2.imread(written[0])
-    assert figure.shape == (720, 1280, 3)
+    assert figure.shape[0] == 720 and figure.shape[2] == 3
     # GT lanes are drawn in red on the image panel
     red = (figure[..., 2] > 200) & (figure[..., 1] < 60) & (figure[..., 0] < 60)
     assert red.sum() > 50
@@ -176,4 +190,5 @@ def test_test_py_show_dir(synthetic, tmp_path):
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     figures = list((tmp_path / 'work').glob('*/figures/**/*.png'))
     assert len(figures) == 1
-    assert np.asarray(cv2.imread(str(figures[0]))).shape == (720, 1280, 3)
+    assert np.asarray(cv2.imread(str(figures[0]))).shape[0] == 720
+    assert 'constrained_layout not applied' not in proc.stdout + proc.stderr
