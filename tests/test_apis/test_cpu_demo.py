@@ -97,6 +97,31 @@ def test_budget_plan_by_hand():
     assert hook.seconds_per_iter == 3.0
 
 
+def test_budget_probe_measures_a_validation_only_when_none_would_come():
+    runs = []
+
+    def runner_with(done, interval):
+        runner = _runner(done=done, interval=interval)
+        runner.val_loop.run = lambda: runs.append(done)
+        runner.model = SimpleNamespace(train=lambda: None)
+        return runner
+
+    hook = TimeBudgetHook(end_time=0.0, probe_after=3)
+    hook.planned_iters = 19  # the first pass (200 iterations) would end after the plan
+    hook.after_train_iter(runner_with(done=0, interval=200), 0)  # 1 iteration: too early
+    assert runs == []
+    hook.after_train_iter(runner_with(done=2, interval=200), 2)  # 3 done: measure now
+    assert runs == [2] and hook.probed
+    hook.after_train_iter(runner_with(done=3, interval=200), 3)  # once only
+    assert runs == [2]
+    other = TimeBudgetHook(end_time=0.0, probe_after=3)
+    other.planned_iters = 800  # an in-loop validation comes at 200: nothing extra
+    other.after_train_iter(runner_with(done=2, interval=200), 2)
+    other.planned_iters = 3  # the coming end validates anyway
+    other.after_train_iter(runner_with(done=2, interval=200), 2)
+    assert runs == [2] and not other.probed
+
+
 def test_budget_learning_rate_by_hand():
     hook = TimeBudgetHook(end_time=0.0, warmup_iters=100, warmup_start_factor=0.01,
                           max_warmup_fraction=0.1)

@@ -30,8 +30,11 @@ class TimeBudgetHook(Hook):
     next iteration would end after that point, it is the last one: the loop validates and the
     checkpoint hook saves (``save_last``) as after any planned last iteration. Until the first
     validation has run its cost is estimated as the frames of the validation set at
-    :data:`VAL_FRAME_COST` of the training cost per frame (inference alone costs a fraction of
-    a training step, so the estimate errs towards stopping early).
+    :data:`VAL_FRAME_COST` of the training cost per frame. That estimate can be far off (the
+    post-processing, the metrics and the figures do not scale with the training step), so when
+    the plan would reach its end before the first in-loop validation, the hook runs one
+    validation after ``probe_after`` iterations to measure it: the end is then planned from
+    measured costs only.
 
     The learning rate of every parameter group is ``base * warmup * cosine``: a linear
     warm-up from ``warmup_start_factor`` over ``min(warmup_iters, max_warmup_fraction *
@@ -50,6 +53,8 @@ class TimeBudgetHook(Hook):
         warmup_start_factor (float): learning-rate factor of the first iteration.
         max_warmup_fraction (float): the warm-up is at most this fraction of the total.
         window (int): iterations of the moving mean of the iteration time. Defaults to 50.
+        probe_after (int): iterations after which a validation is run to measure its cost when
+            no in-loop validation would come before the planned end. Defaults to 3.
     """
 
     priority = 'HIGH'
@@ -63,7 +68,8 @@ class TimeBudgetHook(Hook):
                  warmup_iters: int = 0,
                  warmup_start_factor: float = 1e-2,
                  max_warmup_fraction: float = 0.1,
-                 window: int = 50) -> None:
+                 window: int = 50,
+                 probe_after: int = 3) -> None:
         if min(margin, extra_eval_frames, extra_eval_factor, warmup_iters) < 0 or window < 1:
             raise ValueError(f'TimeBudgetHook: margin, extra_eval_frames, extra_eval_factor and '
                              f'warmup_iters must be >= 0, window >= 1; got {margin}, '
@@ -75,6 +81,8 @@ class TimeBudgetHook(Hook):
         self.reserve_factor = 1.0  # validation passes kept for after training (before_train)
         self.warmup_iters, self.warmup_start_factor = warmup_iters, warmup_start_factor
         self.max_warmup_fraction, self.window = max_warmup_fraction, window
+        self.probe_after = max(1, probe_after)
+        self.probed = False  # whether a validation was run to measure its cost
         self.iter_seconds: List[float] = []
         self.val_seconds: Optional[float] = None
         self.planned_iters: Optional[int] = None
@@ -105,6 +113,17 @@ class TimeBudgetHook(Hook):
             self.planned_iters = self.plan(runner, now)
             runner.train_loop._max_iters = self.planned_iters
         self._set_lr(runner, runner.iter)
+
+    def after_train_iter(self, runner, batch_idx: int, data_batch=None, outputs=None) -> None:
+        """Measure a validation now if none would come before the planned end."""
+        done = runner.iter + 1  # iterations finished (the loop counts this one after the hooks)
+        loop = runner.train_loop
+        if (self.val_seconds is None and not self.probed and runner.val_loop is not None
+                and self.planned_iters is not None and done >= self.probe_after
+                and done < self.planned_iters and loop.val_interval >= self.planned_iters):
+            self.probed = True
+            runner.val_loop.run()
+            runner.model.train()
 
     def before_val_epoch(self, runner) -> None:
         self._val_start = time.time()
