@@ -16,6 +16,7 @@ from mmengine.registry import init_default_scope
 from mmengine.runner import load_checkpoint
 
 from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import OFFICIAL_CONFIGS
+from projects.HSDF_Lane.hsdf_lane.models.utils.official_conversion import convert
 from projects.HSDF_Lane.hsdf_lane.registry import MODELS
 from projects.HSDF_Lane.hsdf_lane.structures.lane_data_sample import LaneDataSample
 from projects.HSDF_Lane.hsdf_lane.testing import REPO_ROOT
@@ -26,7 +27,7 @@ OUTPUTS = dict(seg='seg', emb='embedding', offset='offset', heightmap='height',
 
 
 def load_module(relative: str, name: str):
-    """A module of the repository by path (the fixture helpers, the converter tool)."""
+    """A module of the repository by path (the fixture helpers)."""
     spec = importlib.util.spec_from_file_location(name, REPO_ROOT / relative)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -37,13 +38,11 @@ def load_module(relative: str, name: str):
 @pytest.mark.parametrize('arch', ['base', 'fpn'])
 def test_exact_path_reproduces_the_official_outputs(arch, tmp_path):
     fixtures = load_module('tests/test_tools/official_model_fixture.py', 'official_fixture')
-    converter = load_module('tools/model_converters/convert_official_hsdf_lane.py',
-                            'convert_official_hsdf_lane')
     fixture = fixtures.load_fixture(arch)
     src, dst = tmp_path / 'official.pth', tmp_path / 'converted.pth'
     torch.save(fixtures.official_training_checkpoint(fixtures.rebuild_official_state_dict(arch)),
                src)
-    converter.convert(str(src), str(dst))
+    convert(str(src), str(dst))
     import projects.HSDF_Lane.hsdf_lane  # noqa: F401
     cfg = Config.fromfile(str(REPO_ROOT / OFFICIAL_CONFIGS[arch]))
     cfg.model.backbone.init_cfg = None

@@ -7,11 +7,9 @@ model's definitions (OpenLane grid: rows at x_fwd = 103 - (i + 0.5) / 2, columns
 x_right = (j + 0.5) / 2 - 12, +-5 deg wedge, 1.5 m steps from z_min clamped to z_max), in float32
 like the official code, independently of the package's own geometry.
 
-It also holds what the parity tests share: the converter tool as a module, a config's model
-without the ImageNet download, and our forward with its outputs in the official names and
-layouts (see ``test_official_parity.py`` for the correspondence).
+It also holds what the parity tests share: a config's model without the ImageNet download, and
+our forward with its outputs in the official names and layouts (see ``test_official_parity.py`` for the correspondence).
 """
-import importlib.util
 import json
 import math
 import zlib
@@ -143,15 +141,6 @@ def fixture_cameras(inputs: dict) -> Tuple[Tensor, Tensor]:
     ground2cam = (Waymo camera -> OpenCV camera) @ road2cam."""
     return inputs['intrinsic'][0].float(), (CAMERAW2CAMERA.double()
                                             @ inputs['road2cam'][0].double()).float()
-
-
-def load_converter():
-    """The converter tool as a module."""
-    path = REPO_ROOT / 'tools' / 'model_converters' / 'convert_official_hsdf_lane.py'
-    spec = importlib.util.spec_from_file_location('convert_official_hsdf_lane', path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def build_config_model(config: str):

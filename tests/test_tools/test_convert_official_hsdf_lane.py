@@ -14,7 +14,7 @@ import torch
 from mmengine.config import Config
 from mmengine.registry import init_default_scope
 from mmengine.runner import Runner, load_checkpoint
-from official_model_fixture import (REPO_ROOT, load_converter, official_geometry_reference,
+from official_model_fixture import (REPO_ROOT, official_geometry_reference,
                                     official_training_checkpoint, rebuild_official_state_dict)
 
 from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (
@@ -22,6 +22,7 @@ from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (
     detect_official_arch, map_official_key, remap_older_layout, split_official_checkpoint)
 from projects.HSDF_Lane.hsdf_lane.models.utils.official_geometry import (
     compare_geometry_buffers, official_geometry_buffers)
+from projects.HSDF_Lane.hsdf_lane.models.utils.official_conversion import default_config
 from projects.HSDF_Lane.hsdf_lane.registry import MODELS
 
 TOOL = 'tools/model_converters/convert_official_hsdf_lane.py'
@@ -292,10 +293,9 @@ def test_mmengine_checkpoints_refused_before_unpickling(converted, tmp_path):
 
 
 def test_released_file_names_pick_their_config():
-    tool = load_converter()
     for name, (arch, config) in RELEASED_FILES.items():
-        assert tool.default_config(f'/downloads/{name}', arch) == str(REPO_ROOT / config)
-    assert tool.default_config('best.pth', 'base') == str(REPO_ROOT / OFFICIAL_CONFIGS['base'])
+        assert default_config(f'/downloads/{name}', arch) == str(REPO_ROOT / config)
+    assert default_config('best.pth', 'base') == str(REPO_ROOT / OFFICIAL_CONFIGS['base'])
     # a released name with the other architecture's keys: the architecture decides
-    assert tool.default_config('hsdflane_apollo_standard.pth', 'fpn') == str(
+    assert default_config('hsdflane_apollo_standard.pth', 'fpn') == str(
         REPO_ROOT / OFFICIAL_CONFIGS['fpn'])

@@ -30,10 +30,11 @@ import torch
 from mmengine.runner import load_checkpoint
 from mmcv.ops.multi_scale_deform_attn import multi_scale_deformable_attn_pytorch
 from official_model_fixture import (build_config_model, fixture_cameras, fixture_image,
-                                    load_converter, load_fixture, official_training_checkpoint,
+                                    load_fixture, official_training_checkpoint,
                                     rebuild_official_state_dict, run_ours)
 
 from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import OFFICIAL_CONFIGS
+from projects.HSDF_Lane.hsdf_lane.models.utils.official_conversion import convert
 
 TOLERANCE = 1e-4
 OUTPUTS = ('seg', 'emb', 'offset', 'heightmap', 'seg2d', 'emb2d', 'lane_heatmap', 'sdf_all',
@@ -60,7 +61,7 @@ def parity(request, tmp_path_factory):
     src, dst = tmp / 'official.pth', tmp / 'converted.pth'
     torch.save(official_training_checkpoint(state), src)
     del state
-    result = load_converter().convert(str(src), str(dst))
+    result = convert(str(src), str(dst))
     model = build_official_model(arch)
     load_checkpoint(model, str(dst), map_location='cpu', strict=True)
     model.eval()

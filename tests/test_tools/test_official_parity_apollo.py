@@ -23,12 +23,13 @@ import pytest
 import torch
 from mmengine.runner import load_checkpoint
 from official_model_fixture import (CAMERAW2CAMERA, FIXTURE_DIR, build_config_model,
-                                    fixture_image, load_converter, load_fixture,
+                                    fixture_image, load_fixture,
                                     official_training_checkpoint, rebuild_official_state_dict,
                                     run_ours)
 
 from projects.HSDF_Lane.hsdf_lane.datasets.lane_parsing import APOLLO_INTRINSIC
 from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import RELEASED_FILES
+from projects.HSDF_Lane.hsdf_lane.models.utils.official_conversion import convert
 from projects.HSDF_Lane.hsdf_lane_core.camera_frames import apollo_ground2cam, scale_intrinsic
 
 TOLERANCE = 1e-4
@@ -67,7 +68,7 @@ def parity(tmp_path_factory):
     src, dst = tmp / RELEASED_NAME, tmp / 'converted.pth'
     torch.save(official_training_checkpoint(state), src)
     del state
-    result = load_converter().convert(str(src), str(dst))
+    result = convert(str(src), str(dst))
     config = RELEASED_FILES[RELEASED_NAME][1]
     assert result['meta']['config'] == config
     model = build_config_model(config)
