@@ -34,9 +34,10 @@ import json
 import os
 import os.path as osp
 import shutil
+from dataclasses import asdict
 
 
-def parse_args(argv=None) -> argparse.Namespace:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description='Generate a synthetic OpenLane-format dataset')
     parser.add_argument('--out-dir', help='output root (required unless --show-config)')
     parser.add_argument('--num-train', type=int, default=0, help='training frames')
@@ -87,11 +88,20 @@ def parse_args(argv=None) -> argparse.Namespace:
                         action='store_true',
                         help='empty --out-dir first (everything in it), e.g. when it holds '
                         'another set')
+    return parser
+
+
+def main(argv=None) -> None:
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.out_dir is None and not args.show_config:
         parser.error('--out-dir is required')
+    # the generator loads OpenCV: imported after the arguments are read, so --help answers at once
+    from projects.HSDF_Lane.synthetic_openlane import (ExistingSetError, apply_config_options,
+                                                       check_root, generate_synthetic_openlane,
+                                                       planned_splits, record_styles,
+                                                       style_config, style_mixture)
     if args.train_style is not None:
-        from projects.HSDF_Lane.synthetic_openlane.styles import style_mixture
         try:
             style_mixture(args.train_style)
         except ValueError as error:
@@ -99,52 +109,16 @@ def parse_args(argv=None) -> argparse.Namespace:
     if args.split_name != 'validation' and args.num_train:
         parser.error(f'--split-name {args.split_name} writes only a validation split: use '
                      '--num-train 0')
-    return args
-
-
-def build_scene_config(args: argparse.Namespace):
-    """Scene config: ``--style``, then ``--scene-config``, ``--frames-per-segment``, ``--set``."""
-    from projects.HSDF_Lane.synthetic_openlane.styles import style_config
-    return apply_config_options(args, style_config(getattr(args, 'style', 'default')))
-
-
-def build_train_scene_configs(args: argparse.Namespace) -> list:
-    """The training split's configs: ``--train-style`` (a style or a mixture) with the same
-    options as :func:`build_scene_config`."""
-    from projects.HSDF_Lane.synthetic_openlane.styles import style_mixture
-    return [apply_config_options(args, config) for config in style_mixture(args.train_style)]
-
-
-def apply_config_options(args: argparse.Namespace, config):
-    """``--scene-config``, ``--frames-per-segment`` and ``--set`` applied to ``config``."""
-    from projects.HSDF_Lane.synthetic_openlane.scene_config import (apply_overrides,
-                                                                    config_from_overrides)
-    if args.scene_config:
-        with open(args.scene_config) as handle:
-            overrides = json.load(handle)
-        if not isinstance(overrides, dict):
-            raise ValueError(f'{args.scene_config}: expected a JSON object of config fields')
-        overrides = {key: (tuple(v) if isinstance(v, list) else v) for key, v in overrides.items()}
-        try:
-            config = apply_overrides(config, overrides)
-        except ValueError as error:
-            raise ValueError(f'{args.scene_config}: {error}') from None
-    if args.frames_per_segment is not None:
-        config = apply_overrides(config, dict(frames_per_segment=args.frames_per_segment))
-    return config_from_overrides(args.set, config)
-
-
-def main(argv=None) -> None:
-    args = parse_args(argv)
-    config = build_scene_config(args)
-    train_configs = build_train_scene_configs(args) if args.train_style else config
+    # --style, then --scene-config, --frames-per-segment and --set; --train-style (a style or
+    # a mixture) with the same options
+    config_options = (args.scene_config, args.frames_per_segment, args.set)
+    config = apply_config_options(style_config(args.style), *config_options)
+    train_configs = ([apply_config_options(style, *config_options)
+                      for style in style_mixture(args.train_style)]
+                     if args.train_style else config)
     if args.show_config:
-        from dataclasses import asdict
         print(json.dumps(asdict(config), indent=1, default=str))
         return
-    from projects.HSDF_Lane.synthetic_openlane import (ExistingSetError, check_root,
-                                                       generate_synthetic_openlane,
-                                                       planned_splits, record_styles)
     options = dict(seed=args.seed, image_size=args.image_size, scene_config=train_configs,
                    val_split=args.split_name, val_scene_config=config)
     styles = {'training': args.train_style or args.style} if args.num_train else {}

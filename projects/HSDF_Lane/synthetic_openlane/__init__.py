@@ -25,7 +25,8 @@ from .height_map import compute_height_map
 from .lane_layout import LaneLayout, LaneLineSpec
 from .road_model import RoadModel, RoadProfile
 from .scenarios import SCENARIO_NAMES, ScenarioThresholds, scenario_flags
-from .scene_config import SyntheticSceneConfig, apply_overrides, config_from_overrides
+from .scene_config import (SyntheticSceneConfig, apply_config_options, apply_overrides,
+                           config_from_overrides)
 from .segment_sampling import SegmentScene, sample_segment, split_code
 from .set_record import (SPLIT_RECORD, ExistingSetError, check_root, recorded_splits,
                          split_entry)
@@ -37,9 +38,9 @@ __all__ = [
     'ExistingSetError', 'FrameGeometry', 'FrameLane', 'LaneLayout', 'LaneLineSpec', 'RoadModel',
     'RoadProfile', 'SCENARIO_NAMES', 'SCENE_STYLES', 'SHIFTED_FACTORS', 'SPLIT_RECORD',
     'STYLE_MIXTURES', 'STYLE_RECORD', 'ScenarioThresholds', 'SegmentScene', 'SyntheticFrame',
-    'SyntheticSceneConfig', 'apply_overrides', 'check_root', 'compute_height_map',
-    'config_from_overrides', 'frame_geometry', 'frame_lanes', 'generate_synthetic_openlane',
-    'openlane_json', 'planned_splits', 'record_styles', 'recorded_splits', 'recorded_styles',
-    'render_frame', 'sample_segment', 'scenario_flags', 'split_code', 'split_entry',
-    'style_config', 'style_mixture', 'write_frame'
+    'SyntheticSceneConfig', 'apply_config_options', 'apply_overrides', 'check_root',
+    'compute_height_map', 'config_from_overrides', 'frame_geometry', 'frame_lanes',
+    'generate_synthetic_openlane', 'openlane_json', 'planned_splits', 'record_styles',
+    'recorded_splits', 'recorded_styles', 'render_frame', 'sample_segment', 'scenario_flags',
+    'split_code', 'split_entry', 'style_config', 'style_mixture', 'write_frame'
 ]

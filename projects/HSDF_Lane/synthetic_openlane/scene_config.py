@@ -9,13 +9,16 @@ unless the field says otherwise); ``*_probability`` fields are Bernoulli probabi
 
 :func:`apply_overrides` changes fields from ``key=value`` strings (``--set`` of
 ``tools/create_synthetic_openlane.py``); dotted keys reach into the dict fields, e.g.
-``weather_ranges.night.ambient=(0.02,0.06)`` or ``weather_probabilities.fog=0.3``.
+``weather_ranges.night.ambient=(0.02,0.06)`` or ``weather_probabilities.fog=0.3``;
+:func:`apply_config_options` applies that tool's ``--scene-config``, ``--frames-per-segment``
+and ``--set`` in that order.
 """
 import ast
 import copy
 import difflib
+import json
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Dict, Iterable, Mapping, Tuple
+from typing import Any, Dict, Iterable, Mapping, Optional, Tuple
 
 Range = Tuple[float, float]
 
@@ -317,3 +320,33 @@ def config_from_overrides(overrides: Iterable[str],
     """Apply ``key=value`` strings (in order) to ``base`` (the defaults when None)."""
     parsed = dict(parse_override(text) for text in overrides)
     return apply_overrides(base or SyntheticSceneConfig(), parsed)
+
+
+def apply_config_options(config: SyntheticSceneConfig, scene_config: Optional[str] = None,
+                         frames_per_segment: Optional[int] = None,
+                         overrides: Iterable[str] = ()) -> SyntheticSceneConfig:
+    """``config`` with a JSON file of fields, a segment length and ``key=value`` strings applied.
+
+    Args:
+        config (SyntheticSceneConfig): the starting point (e.g. a style's config).
+        scene_config (str, optional): JSON file holding an object of field overrides (lists
+            are read as tuples).
+        frames_per_segment (int, optional): consecutive frames per drive.
+        overrides (Iterable[str]): ``key=value`` strings, applied last.
+
+    Returns:
+        SyntheticSceneConfig: the new, validated config.
+    """
+    if scene_config:
+        with open(scene_config) as handle:
+            loaded = json.load(handle)
+        if not isinstance(loaded, dict):
+            raise ValueError(f'{scene_config}: expected a JSON object of config fields')
+        loaded = {key: (tuple(v) if isinstance(v, list) else v) for key, v in loaded.items()}
+        try:
+            config = apply_overrides(config, loaded)
+        except ValueError as error:
+            raise ValueError(f'{scene_config}: {error}') from None
+    if frames_per_segment is not None:
+        config = apply_overrides(config, dict(frames_per_segment=frames_per_segment))
+    return config_from_overrides(overrides, config)
