@@ -3,26 +3,26 @@
 each is generated once into the tool's own root and recorded (another request for the same
 split is refused; the data root is only read), and a run of a random demo model on two tiny
 factor splits reports the main job's figures per split."""
+import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from projects.HSDF_Lane.hsdf_lane.apis.style_factors import factor_overrides
+from projects.HSDF_Lane.synthetic_openlane import SCENE_STYLES, SHIFTED_FACTORS, recorded_splits
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO_ROOT / 'tools'))
-sys.path.insert(0, str(REPO_ROOT / 'tools' / 'analysis_tools'))
-import style_factors as tool  # noqa: E402
-
-from projects.HSDF_Lane.synthetic_openlane import (  # noqa: E402
-    SCENE_STYLES, SHIFTED_FACTORS, recorded_splits)
-
+SPEC = importlib.util.spec_from_file_location(
+    'style_factors', REPO_ROOT / 'tools/analysis_tools/style_factors.py')
+tool = importlib.util.module_from_spec(SPEC)
+SPEC.loader.exec_module(tool)
 DEMO = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 
 
 def test_factor_splits_take_the_shifted_style_apart():
-    splits = tool.factor_overrides()
+    splits = factor_overrides()
     assert list(splits) == list(tool.ROWS) == [
         'validation', 'surface', 'cross_section', 'lighting', 'camera', 'grades', 'image_size',
         'all']
