@@ -1,5 +1,6 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""tools/analysis_tools/run_ablation.py: the rows it builds, its table, and one real row."""
+"""tools/analysis_tools/run_ablation.py (rows and runs in hsdf_lane/apis/ablation.py): the rows it
+builds, its table, and one real row."""
 import importlib.util
 import os.path as osp
 from pathlib import Path
@@ -7,8 +8,9 @@ from pathlib import Path
 import pytest
 from mmengine.registry import init_default_scope
 
-from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
+from projects.HSDF_Lane.hsdf_lane.apis.ablation import TABLES
 from projects.HSDF_Lane.hsdf_lane.registry import MODELS
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SPEC = importlib.util.spec_from_file_location(
@@ -30,6 +32,10 @@ def _collect(table, tmp_path, extra=()):
     results = tool.main(['--table', table, '--data', 'data/none', '--epochs', '2',
                          '--work-dir', str(tmp_path)] + list(extra), runner_fn=fake_runner)
     return results, configs
+
+
+def test_the_command_line_offers_every_table():
+    assert tool.TABLE_NAMES == tuple(sorted(TABLES))
 
 
 def test_component_rows_build_the_right_models(tmp_path):
@@ -55,7 +61,7 @@ def test_component_rows_build_the_right_models(tmp_path):
     assert '0.512' in text and '0.260' in text  # paper MAE of row A, measured MAE of row A
 
 
-@pytest.mark.parametrize('table', sorted(tool.TABLES))
+@pytest.mark.parametrize('table', sorted(TABLES))
 def test_rows_carry_the_paper_loss_forms_while_the_demo_keeps_its_own(table, tmp_path):
     from mmengine.config import Config
     demo = Config.fromfile(str(REPO_ROOT / tool.DEFAULT_CONFIG)).model
@@ -75,7 +81,7 @@ def test_rows_carry_the_paper_loss_forms_while_the_demo_keeps_its_own(table, tmp
         assert model.lane_head.loss_embedding.loss_weight == (0.0 if table == 'height' else 2.0)
         assert model.transformer.query_content == 'embedding'
     # --cfg-options still wins over the forms
-    _, overridden = _collect(table, tmp_path, ['--rows', tool.TABLES[table]['rows'][0][0][:1],
+    _, overridden = _collect(table, tmp_path, ['--rows', TABLES[table]['rows'][0][0][:1],
                                                '--cfg-options',
                                                'model.lane_head.loss_seg.pos_weight=10.0'])
     assert overridden[0][1].lane_head.loss_seg.pos_weight == 10.0
