@@ -20,6 +20,7 @@ Only the torch-free core (:mod:`projects.HSDF_Lane.hsdf_lane_core`) is imported:
 mmengine or mmdet3d, so the CLI and its workers start in a fraction of a second.
 """
 import argparse
+import json
 import os
 import os.path as osp
 import sys
@@ -81,7 +82,6 @@ def main(argv=None) -> int:
     per_frame = open(args.per_frame, 'w', encoding='utf-8') if args.per_frame else None
 
     def write_frame(frame, result):
-        import json  # only with --per-frame
         record = dict(frame=frame)
         for key, value in vars(result).items():
             record[key] = value.tolist() if hasattr(value, 'tolist') else value

@@ -37,6 +37,7 @@ Example::
         --repeats 5 --kit <OpenLane checkout>/eval/LANE_evaluation/lane3d
 """
 import argparse
+import compileall
 import json
 import os
 import os.path as osp
@@ -47,7 +48,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import NamedTuple, Sequence, Tuple
+from importlib.metadata import PackageNotFoundError, version
+from typing import Callable, NamedTuple, Sequence, Tuple
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 
@@ -145,7 +147,6 @@ def precompile(folders: Sequence[str]) -> None:
     package, the kit, a baseline checkout), so that no timed run compiles them: a program's
     first run on a machine does that once, every later run reads the caches (installed
     packages have theirs from pip). Folders that cannot be written are left as they are."""
-    import compileall
     for folder in folders:
         compileall.compile_dir(folder, quiet=2)
 
@@ -277,12 +278,11 @@ def _row(num_frames: int, size: float, label: str, timing: dict, kit: KitFigure)
             f'{timing["peak"]:>8.0f} {timing["peak"] / kit.peak_mb:>9.2f}')
 
 
-def bench_set(args, work_dir: str, num_frames: int) -> list:
-    """All rows of one set size: our settings, then the kit."""
+def bench_set(args, work_dir: str, num_frames: int, write_set: Callable[[str, int], None]) -> list:
+    """All rows of one set size (written by ``write_set(root, frames)`` unless it is there):
+    our settings, then the kit."""
     root = osp.join(work_dir, f'frames_{num_frames}')
     if not osp.isfile(osp.join(root, 'test_list.txt')):
-        # the generator package loads OpenCV: imported once a set is written, not for --help
-        from projects.HSDF_Lane.synthetic_openlane.eval_benchmark_set import write_set
         write_set(root, num_frames)
     size = _gt_megabytes(root)
     ours = osp.join(REPO_ROOT, 'tools', 'eval_openlane.py')
@@ -322,8 +322,6 @@ def bench_set(args, work_dir: str, num_frames: int) -> list:
 
 def machine_line() -> str:
     """Date, cores and CPU model, load average and the versions the timings depend on."""
-    from importlib.metadata import PackageNotFoundError, version
-
     cpu = platform.processor() or 'unknown CPU'
     if osp.isfile('/proc/cpuinfo'):
         with open('/proc/cpuinfo') as handle:
@@ -361,6 +359,8 @@ def main() -> None:
                         'the cache; "writes cache": the one run that decoded the JSON and wrote '
                         'it, timed once, peak memory not measured)')
     args = parser.parse_args()
+    # the generator package loads OpenCV: imported after the arguments are read, not for --help
+    from projects.HSDF_Lane.synthetic_openlane.eval_benchmark_set import write_set
     work_dir = args.work_dir or tempfile.mkdtemp(prefix='openlane_bench_')
     print(f'work dir: {work_dir}')
     print(f'machine: {machine_line()}')
@@ -381,7 +381,7 @@ def main() -> None:
     rows = []
     print(header)
     for num_frames in args.frames:
-        for row in bench_set(args, work_dir, num_frames):
+        for row in bench_set(args, work_dir, num_frames, write_set):
             rows.append(row)
             print(row, flush=True)
     print(f'\n{header}\n' + '\n'.join(rows))
