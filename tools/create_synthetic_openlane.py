@@ -34,7 +34,6 @@ import json
 import os
 import os.path as osp
 import shutil
-from dataclasses import asdict
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -96,7 +95,10 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     if args.out_dir is None and not args.show_config:
         parser.error('--out-dir is required')
-    # the generator loads OpenCV: imported after the arguments are read, so --help answers at once
+    # the generator loads OpenCV (and dataclasses): imported after the arguments are read, so
+    # --help answers at once
+    from dataclasses import asdict
+
     from projects.HSDF_Lane.synthetic_openlane import (ExistingSetError, apply_config_options,
                                                        check_root, generate_synthetic_openlane,
                                                        planned_splits, record_styles,

@@ -37,7 +37,6 @@ Example::
         --repeats 5 --kit <OpenLane checkout>/eval/LANE_evaluation/lane3d
 """
 import argparse
-import compileall
 import json
 import os
 import os.path as osp
@@ -48,7 +47,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from importlib.metadata import PackageNotFoundError, version
 from typing import Callable, NamedTuple, Sequence, Tuple
 
 REPO_ROOT = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
@@ -147,6 +145,7 @@ def precompile(folders: Sequence[str]) -> None:
     package, the kit, a baseline checkout), so that no timed run compiles them: a program's
     first run on a machine does that once, every later run reads the caches (installed
     packages have theirs from pip). Folders that cannot be written are left as they are."""
+    import compileall  # here, not at the top: it would slow --help
     for folder in folders:
         compileall.compile_dir(folder, quiet=2)
 
@@ -322,6 +321,8 @@ def bench_set(args, work_dir: str, num_frames: int, write_set: Callable[[str, in
 
 def machine_line() -> str:
     """Date, cores and CPU model, load average and the versions the timings depend on."""
+    # here, not at the top: importlib.metadata is the slowest import of this tool's --help
+    from importlib.metadata import PackageNotFoundError, version
     cpu = platform.processor() or 'unknown CPU'
     if osp.isfile('/proc/cpuinfo'):
         with open('/proc/cpuinfo') as handle:
