@@ -15,7 +15,7 @@ from mmengine.config import Config
 from mmengine.registry import init_default_scope
 from mmengine.runner import Runner, load_checkpoint
 from official_model_fixture import (REPO_ROOT, load_converter, official_geometry_reference,
-                                    official_training_checkpoint, rebuild_official_state_dict)
+                                    official_training_checkpoint)
 
 from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import (
     OFFICIAL_CONFIGS, RELEASED_FILES, OfficialCheckpointError, convert_official_state_dict,
@@ -42,8 +42,9 @@ def _run_tool(*args):
 
 
 @pytest.fixture(scope='module')
-def official_fpn():
-    return rebuild_official_state_dict('fpn')
+def official_fpn(official_models):
+    """The session's official fpn state dict (tests copy it before changing it)."""
+    return official_models.state_dict('fpn')
 
 
 @pytest.fixture(scope='module')
@@ -52,11 +53,11 @@ def fpn_model():
 
 
 @pytest.fixture(scope='module')
-def converted(official_fpn, tmp_path_factory):
+def converted(official_models, tmp_path_factory):
     """The CLI run on an official training checkpoint: (output path, stdout + stderr)."""
     tmp = tmp_path_factory.mktemp('convert')
     src, dst = tmp / 'hsdflane_fpn.pth', tmp / 'converted.pth'
-    torch.save(official_training_checkpoint(official_fpn), src)
+    os.link(official_models.checkpoint('fpn'), src)  # the session's file, same bytes
     proc = _run_tool(src, dst)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return dst, proc.stdout + proc.stderr

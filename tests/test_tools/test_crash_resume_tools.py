@@ -103,11 +103,18 @@ def data_root(tmp_path_factory):
     return root
 
 
+@pytest.fixture(scope='module')
+def straight(data_root, tmp_path_factory):
+    """The work dir of an uninterrupted 3-epoch training (the killed run's reference; its
+    ``epoch_1.pth`` is the checkpoint the evaluation test reads)."""
+    work_dir = tmp_path_factory.mktemp('straight')
+    _run(_train_cmd(work_dir, data_root))
+    return work_dir
+
+
 def test_sigkill_mid_epoch_then_resume_with_a_corrupt_latest_equals_uninterrupted(
-        tmp_path, data_root):
+        tmp_path, data_root, straight):
     start = time.perf_counter()
-    straight = tmp_path / 'straight'
-    _run(_train_cmd(straight, data_root))
     killed = tmp_path / 'killed'
     killed.mkdir()
     console = killed / 'console.txt'
@@ -189,10 +196,8 @@ def _metrics(work_dir):
     return records[0]
 
 
-def test_two_process_evaluation_equals_one_process_on_an_odd_set(tmp_path, data_root):
-    train_dir = tmp_path / 'train'
-    _run(_train_cmd(train_dir, data_root, max_epochs=1))
-    checkpoint = str(train_dir / 'epoch_1.pth')
+def test_two_process_evaluation_equals_one_process_on_an_odd_set(tmp_path, data_root, straight):
+    checkpoint = str(straight / 'epoch_1.pth')
     options = ['--cfg-options', *_options(data_root, 1)]
     _run([sys.executable, 'tools/test.py', CONFIG, checkpoint, '--work-dir',
           str(tmp_path / 'one'), *options])

@@ -4,7 +4,8 @@
 For each architecture an official-layout training checkpoint is rebuilt from the recipe (every
 tensor checked against the fixture's ``key_sums``), converted with
 ``tools/model_converters/convert_official_hsdf_lane.py``, loaded strictly into the model of the
-``*_official`` config with mmengine's loader, and run on the fixture's input. Every output must
+``*_official`` config with mmengine's loader, and run on the fixture's input (once per session:
+the ``official_models`` fixture of ``tests/conftest.py``). Every output must
 agree with the official one within 1e-4 of that output's max |value|, and every stage probe
 within 1e-4 of its sampled max |value| (the probes say where a port diverges).
 
@@ -27,46 +28,29 @@ z up, origin on the ground below the camera):
 import numpy as np
 import pytest
 import torch
-from mmengine.runner import load_checkpoint
 from mmcv.ops.multi_scale_deform_attn import multi_scale_deformable_attn_pytorch
-from official_model_fixture import (build_config_model, fixture_cameras, fixture_image,
-                                    load_converter, load_fixture, official_training_checkpoint,
-                                    rebuild_official_state_dict, run_ours)
-
-from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import OFFICIAL_CONFIGS
+from official_model_fixture import load_fixture
 
 TOLERANCE = 1e-4
 OUTPUTS = ('seg', 'emb', 'offset', 'heightmap', 'seg2d', 'emb2d', 'lane_heatmap', 'sdf_all',
            'z_all')
 
 
-def build_official_model(arch: str):
-    """The model of the architecture's ``*_official`` config (no pretrained backbone)."""
-    return build_config_model(OFFICIAL_CONFIGS[arch])
-
-
 @pytest.fixture(scope='module', params=['base', 'fpn'])
-def parity(request, tmp_path_factory):
+def parity(request, official_models):
     arch = request.param
     fixture = load_fixture(arch)
-    state = rebuild_official_state_dict(arch)
+    state = official_models.state_dict(arch)
     # exact up to float64 summation order (it depends on the thread count)
     mismatched = [key for key, total in fixture['key_sums'].items()
                   if abs(state[key].double().sum().item() - total) > 1e-12 * max(
                       1.0, state[key].double().abs().sum().item())]
     assert not mismatched, f'recipe rebuild differs at {mismatched[:5]}'
     assert set(fixture['geometry_buffer_keys']) <= set(state)
-    tmp = tmp_path_factory.mktemp(f'official_{arch}')
-    src, dst = tmp / 'official.pth', tmp / 'converted.pth'
-    torch.save(official_training_checkpoint(state), src)
-    del state
-    result = load_converter().convert(str(src), str(dst))
-    model = build_official_model(arch)
-    load_checkpoint(model, str(dst), map_location='cpu', strict=True)
-    model.eval()
-    intrinsic, ground2cam = fixture_cameras(fixture['inputs'])
-    ours, probes = run_ours(model, fixture_image(), intrinsic, ground2cam)
-    return dict(arch=arch, fixture=fixture, ours=ours, probes=probes, result=result)
+    _, result = official_models.converted(arch)
+    run = official_models.run(arch)
+    return dict(arch=arch, fixture=fixture, ours=run['ours'], probes=run['probes'],
+                result=result)
 
 
 def test_conversion_report(parity):

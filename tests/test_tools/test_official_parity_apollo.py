@@ -23,9 +23,7 @@ import pytest
 import torch
 from mmengine.runner import load_checkpoint
 from official_model_fixture import (CAMERAW2CAMERA, FIXTURE_DIR, build_config_model,
-                                    fixture_image, load_converter, load_fixture,
-                                    official_training_checkpoint, rebuild_official_state_dict,
-                                    run_ours)
+                                    fixture_image, load_converter, load_fixture, run_ours)
 
 from projects.HSDF_Lane.hsdf_lane.datasets.lane_parsing import APOLLO_INTRINSIC
 from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import RELEASED_FILES
@@ -56,17 +54,15 @@ def sampled_agreement(value: torch.Tensor, probe: dict, among=None):
 
 
 @pytest.fixture(scope='module')
-def parity(tmp_path_factory):
+def parity(official_models):
     fixture = load_fixture('apollo')
     listing = json.loads((FIXTURE_DIR / 'base_state_dict_keys.json').read_text())
     digest = hashlib.sha256(json.dumps([[row['key'], row['shape']]
                                         for row in listing['keys']]).encode()).hexdigest()
     assert digest == fixture['official']['key_listing_sha256']
-    state = rebuild_official_state_dict('base')
-    tmp = tmp_path_factory.mktemp('official_apollo')
-    src, dst = tmp / RELEASED_NAME, tmp / 'converted.pth'
-    torch.save(official_training_checkpoint(state), src)
-    del state
+    # the session's base checkpoint under the released Apollo name (which picks the config)
+    src = official_models.checkpoint('base', RELEASED_NAME)
+    dst = src.parent / 'converted.pth'
     result = load_converter().convert(str(src), str(dst))
     config = RELEASED_FILES[RELEASED_NAME][1]
     assert result['meta']['config'] == config

@@ -4,15 +4,17 @@
 * test.py on a training run's checkpoint reproduces the metrics that run printed;
 * a run stopped after its first epoch and restarted with --resume ends with the metrics of an
   uninterrupted run (deterministic mode);
-* a 2-process gloo run (dist_train.sh) trains, and its distributed evaluation equals a
-  1-process evaluation of its checkpoint;
+* a 2-process gloo run (dist_train.sh) trains without DDP's layout and deprecation warnings
+  (no ``Grad strides do not match bucket view strides``: a gradient DDP would have to copy into
+  its bucket every step; no ``broadcast_buffers`` FutureWarning), and its distributed
+  evaluation equals a 1-process evaluation of its checkpoint;
 * ``--data-root`` alone points every loader and metric at the data, ``num_workers=0`` works
   without ``persistent_workers=False``, and ``test.py --format-only --out-dir`` writes one
   official prediction JSON per validation frame.
 
-The runs pin the cosine schedule to 2 epochs, so the 1-epoch run that is resumed follows the
-same learning rates as the 2-epoch run (a plain ``train_cfg.max_epochs`` override would move the
-schedule's end with it).
+The runs pin the cosine schedule to 2 epochs, so the first epoch of the 2-epoch run is what a
+1-epoch run stopped there leaves (a plain ``train_cfg.max_epochs`` override would move the
+schedule's end with it): the resumed run starts from a copy of that run's ``epoch_1.pth``.
 
 The height-map MAE is compared besides F1: it depends on every weight, so equal values mean
 equal models, also when the tiny model finds few lanes. Values agree to float noise (different
@@ -22,6 +24,7 @@ import glob
 import json
 import os
 import os.path as osp
+import shutil
 import socket
 import subprocess
 import sys
@@ -35,6 +38,7 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 KEYS = ('openlane/F1', 'openlane/recall', 'openlane/precision', 'openlane/x_error_close',
         'height_map/MAE', 'height_map/RMSE')
+DDP_WARNINGS = ('Grad strides do not match bucket view strides', 'broadcast_buffers')
 
 
 @pytest.fixture(scope='module')
@@ -108,9 +112,11 @@ def test_test_tool_reproduces_training_metrics_and_resume_matches(tmp_path, data
     _assert_same(_test(tmp_path / 'test', straight / 'epoch_2.pth', data_root), trained)
 
     resumed = tmp_path / 'resumed'
-    _train(resumed, data_root, max_epochs=1)
-    assert (resumed / 'epoch_1.pth').is_file() and not (resumed / 'epoch_2.pth').exists()
+    resumed.mkdir()
+    shutil.copy(straight / 'epoch_1.pth', resumed / 'epoch_1.pth')  # stopped after epoch 1
+    (resumed / 'last_checkpoint').write_text(str(resumed / 'epoch_1.pth'))
     _train(resumed, data_root, '--resume')
+    assert (resumed / 'epoch_2.pth').is_file()
     _assert_same(_last_metrics(str(resumed)), trained)
 
     predictions = tmp_path / 'predictions'
@@ -129,9 +135,16 @@ def test_test_tool_reproduces_training_metrics_and_resume_matches(tmp_path, data
 @pytest.mark.slow
 def test_two_process_gloo_training_and_evaluation(tmp_path, data_root):
     work_dir = tmp_path / 'dist'
-    _run(['bash', 'tools/dist_train.sh', CONFIG, '2', '--work-dir', str(work_dir),
-          *_options(data_root)],
-         PORT=str(_free_port()), PYTHON=sys.executable)
+    proc = _run(['bash', 'tools/dist_train.sh', CONFIG, '2', '--work-dir', str(work_dir),
+                 *_options(data_root)],
+                PORT=str(_free_port()), PYTHON=sys.executable)
+    output = proc.stdout + proc.stderr
+    # both ranks ran their training iterations (4 frames, batch 2 per rank: 1 per epoch)
+    assert (work_dir / 'epoch_2.pth').is_file(), output[-3000:]
+    assert 'Epoch(train) [2][1/1]' in output, output[-3000:]
+    for warning in DDP_WARNINGS:
+        assert warning not in output, f'{warning!r} printed:\n' + '\n'.join(
+            line for line in output.splitlines() if warning in line)
     distributed = _last_metrics(str(work_dir))
     single = _test(tmp_path / 'single', work_dir / 'epoch_2.pth', data_root)
     _assert_same(distributed, single)

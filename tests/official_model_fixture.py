@@ -8,20 +8,23 @@ x_right = (j + 0.5) / 2 - 12, +-5 deg wedge, 1.5 m steps from z_min clamped to z
 like the official code, independently of the package's own geometry.
 
 It also holds what the parity tests share: the converter tool as a module, a config's model
-without the ImageNet download, and our forward with its outputs in the official names and
-layouts (see ``test_official_parity.py`` for the correspondence).
+without the ImageNet download, our forward with its outputs in the official names and layouts
+(see ``tests/test_tools/test_official_parity.py`` for the correspondence), and
+:class:`OfficialModels`, the session's one rebuild, checkpoint, conversion and forward per
+architecture (the ``official_models`` fixture of ``tests/conftest.py``).
 """
 import importlib.util
 import json
 import math
+import os
 import zlib
 from pathlib import Path
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
 import torch
 from torch import Tensor
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
+REPO_ROOT = Path(__file__).resolve().parents[1]
 FIXTURE_DIR = REPO_ROOT / 'tests' / 'data' / 'official_model'
 SEED = 20261217
 #: Waymo camera -> OpenCV camera, left-multiplied onto road2cam by the official model.
@@ -219,3 +222,71 @@ def run_ours(model, image: Tensor, intrinsic: Tensor, ground2cam: Tensor):
     probes.update({f'encoder_layer_{i}_output': captured[f'layer{i}']
                    for i in range(len(model.transformer.layers))})
     return ours, probes
+
+
+#: The released file name of each architecture's checkpoint (the converter picks its config).
+RELEASED_NAMES = {'base': 'hsdflane.pth', 'fpn': 'hsdflane_fpn.pth'}
+
+
+class OfficialModels:
+    """Rebuilt official checkpoints, their conversions and our forward on them, each made once.
+
+    Every value is made on first use and kept, so the test files that check the official
+    models (parity, Apollo parity, converter, exact inference path) share one rebuild of the
+    r50 state dict, one conversion and one forward per architecture. Users must not modify
+    what they get (copy a state dict before changing it).
+
+    Args:
+        root (Path): an empty folder for the checkpoint files.
+    """
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+        self._states: Dict[str, Dict[str, Tensor]] = {}
+        self._converted: Dict[str, Tuple[Path, dict]] = {}
+        self._runs: Dict[str, dict] = {}
+
+    def state_dict(self, arch: str) -> Dict[str, Tensor]:
+        """The official state dict of ``arch`` (see :func:`rebuild_official_state_dict`)."""
+        if arch not in self._states:
+            self._states[arch] = rebuild_official_state_dict(arch)
+        return self._states[arch]
+
+    def checkpoint(self, arch: str, name: Optional[str] = None) -> Path:
+        """The official training checkpoint of ``arch``, saved once under its released name;
+        another ``name`` is a hard link to the same bytes in a folder of its own."""
+        path = self.root / RELEASED_NAMES[arch]
+        if not path.exists():
+            torch.save(official_training_checkpoint(self.state_dict(arch)), path)
+        if name is None or name == path.name:
+            return path
+        folder = self.root / f'{arch}_as_{Path(name).stem}'
+        folder.mkdir(exist_ok=True)
+        link = folder / name
+        if not link.exists():
+            os.link(path, link)
+        return link
+
+    def converted(self, arch: str) -> Tuple[Path, dict]:
+        """(converted file, the converter's result) of :meth:`checkpoint` (in process)."""
+        if arch not in self._converted:
+            dst = self.root / f'{arch}_converted.pth'
+            self._converted[arch] = dst, load_converter().convert(str(self.checkpoint(arch)),
+                                                                   str(dst))
+        return self._converted[arch]
+
+    def run(self, arch: str) -> dict:
+        """The ``*_official`` config's model with the converted weights (strict, eval mode) and
+        :func:`run_ours` on the fixture's image and camera: ``model``, ``ours``, ``probes``."""
+        if arch not in self._runs:
+            from mmengine.runner import load_checkpoint
+
+            from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import \
+                OFFICIAL_CONFIGS
+            model = build_config_model(OFFICIAL_CONFIGS[arch])
+            load_checkpoint(model, str(self.converted(arch)[0]), map_location='cpu', strict=True)
+            model.eval()
+            intrinsic, ground2cam = fixture_cameras(load_fixture(arch)['inputs'])
+            ours, probes = run_ours(model, fixture_image(), intrinsic, ground2cam)
+            self._runs[arch] = dict(model=model, ours=ours, probes=probes)
+        return self._runs[arch]
