@@ -4,14 +4,21 @@
 * ``official_models``: the official r50 checkpoints rebuilt from ``tests/data/official_model``,
   converted and run once per architecture (:class:`official_model_fixture.OfficialModels`);
 * ``synthetic_set``: one small synthetic OpenLane-format set (4 training and 2 validation
-  frames at 320 x 224) for the end-to-end tool tests;
-* ``gloo_training``: one 2-process gloo training of the CPU demo config on that set
-  (``tools/dist_train.sh``, 2 epochs), with its console output.
+  frames at 320 x 224) for the end-to-end tool tests; they read it and write elsewhere.
 """
 import pytest
 from official_model_fixture import OfficialModels
+
+from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 
 
 @pytest.fixture(scope='session')
 def official_models(tmp_path_factory):
     return OfficialModels(tmp_path_factory.mktemp('official_models'))
+
+
+@pytest.fixture(scope='session')
+def synthetic_set(tmp_path_factory) -> str:
+    root = str(tmp_path_factory.mktemp('synthetic_set'))
+    generate_synthetic_openlane(root, 4, 2, seed=2, image_size=(320, 224), progress=False)
+    return root

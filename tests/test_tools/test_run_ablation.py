@@ -7,7 +7,6 @@ from pathlib import Path
 import pytest
 from mmengine.registry import init_default_scope
 
-from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 from projects.HSDF_Lane.hsdf_lane.registry import MODELS
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -98,11 +97,9 @@ def test_lspe_rows(tmp_path):
     assert [m.lspe.semantic_encoding for _, m in configs] == ['none', 'mlp', 'concat', 'vector']
 
 
-def test_one_real_row_trains_and_reports(tmp_path):
-    root = str(tmp_path / 'synthetic')
-    generate_synthetic_openlane(root, 4, 4, seed=5, image_size=(320, 224), progress=False)
+def test_one_real_row_trains_and_reports(tmp_path, synthetic_set):
     results = tool.main([
-        '--table', 'height', '--rows', 'HSDF (ours)', '--data', root, '--epochs', '1',
+        '--table', 'height', '--rows', 'HSDF (ours)', '--data', synthetic_set, '--epochs', '1',
         '--work-dir', str(tmp_path / 'work'), '--cfg-options', 'train_dataloader.batch_size=2',
         'val_dataloader.batch_size=2', 'train_dataloader.num_workers=0',
         'val_dataloader.num_workers=0', 'train_dataloader.persistent_workers=False',

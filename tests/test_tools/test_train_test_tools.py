@@ -32,8 +32,6 @@ from pathlib import Path
 
 import pytest
 
-from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
-
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 KEYS = ('openlane/F1', 'openlane/recall', 'openlane/precision', 'openlane/x_error_close',
@@ -42,10 +40,9 @@ DDP_WARNINGS = ('Grad strides do not match bucket view strides', 'broadcast_buff
 
 
 @pytest.fixture(scope='module')
-def data_root(tmp_path_factory):
-    root = str(tmp_path_factory.mktemp('synthetic'))
-    generate_synthetic_openlane(root, 4, 2, seed=2, image_size=(320, 224), progress=False)
-    return root
+def data_root(synthetic_set):
+    """The session's synthetic set: 4 training and 2 validation frames (tests/conftest.py)."""
+    return synthetic_set
 
 
 def _options(data_root, max_epochs=2):
