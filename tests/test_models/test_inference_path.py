@@ -110,11 +110,16 @@ def relative_errors(reference: dict, candidate: dict) -> dict:
     return errors
 
 
-def test_exact_path_equals_training_graph(built):
+@pytest.fixture(scope='module')
+def graph_and_exact(built):
+    """(training graph outputs, exact inference path outputs) of the built model's batch."""
     model, images, samples = built
     with torch.no_grad():
-        reference = model._forward(images, samples)
-        exact = model.forward_inference(images, samples)
+        return model._forward(images, samples), model.forward_inference(images, samples)
+
+
+def test_exact_path_equals_training_graph(graph_and_exact):
+    reference, exact = graph_and_exact
     assert set(exact) == set(OUTPUT_KEYS)
     for key in OUTPUT_KEYS:
         assert exact[key].shape == reference[key].shape, key
@@ -125,15 +130,14 @@ def test_exact_path_equals_training_graph(built):
     assert reference['height'].std() > 0 and reference['seg'].std() > 0
 
 
-def test_chunked_inference_equals_one_chunk(built, monkeypatch):
+def test_chunked_inference_equals_one_chunk(built, graph_and_exact, monkeypatch):
     """Query chunks of the transformer layers and sample chunks of the field: same outputs."""
     model, images, samples = built
+    reference, whole = graph_and_exact
     with torch.no_grad():
-        whole = model.forward_inference(images, samples)
         monkeypatch.setattr(height_guided_transformer_layer, 'INFERENCE_CHUNK_BYTES', 40_000)
         monkeypatch.setattr(hsdf_view_transform, 'INFERENCE_CHUNK_BYTES', 300_000)
         chunked = model.forward_inference(images, samples)
-        reference = model._forward(images, samples)
     assert max(relative_errors(whole, chunked).values()) <= RELATIVE_TOLERANCE
     assert max(relative_errors(reference, chunked).values()) <= RELATIVE_TOLERANCE
 
