@@ -142,7 +142,9 @@ def test_full_paper_size_forward_one_image():
     assert math.isfinite(float(results[0].pred_lanes_3d.scores.sum()))
 
 
-def _tiny_loss_and_outputs(cfg):
+def _tiny_loss_and_outputs(cfg, with_outputs=True):
+    """Losses, one backward and (``with_outputs``) the tensor and predict outputs of a tiny
+    model: (model, losses, outputs, predicted, parameters without a gradient)."""
     torch.manual_seed(0)
     model = MODELS.build(cfg)
     model.init_weights()
@@ -151,10 +153,12 @@ def _tiny_loss_and_outputs(cfg):
     model.train()
     losses = model(images, samples, mode='loss')
     sum(losses.values()).backward()
-    model.eval()
-    with torch.no_grad():
-        outputs = model(images, samples, mode='tensor')
-        predicted = model(images, [s.clone() for s in samples], mode='predict')
+    outputs = predicted = None
+    if with_outputs:
+        model.eval()
+        with torch.no_grad():
+            outputs = model(images, samples, mode='tensor')
+            predicted = model(images, [s.clone() for s in samples], mode='predict')
     missing = [name for name, p in model.named_parameters() if p.grad is None]
     return model, losses, outputs, predicted, missing
 
@@ -172,7 +176,7 @@ def test_no_lspe_removes_the_heatmap_head_and_its_loss():
     assert missing and all(name.startswith('view_transform.renderer.feature_smooth.')
                            for name in missing)
     cfg.transformer.query_content = 'embedding+hsdf'  # F_hsdf in the queries: every parameter
-    assert _tiny_loss_and_outputs(cfg)[-1] == []
+    assert _tiny_loss_and_outputs(cfg, with_outputs=False)[-1] == []
     cfg.lspe.semantic_encoding = 'vector'
     with pytest.raises(ValueError, match="semantic_encoding='none'"):
         MODELS.build(cfg)
@@ -182,7 +186,7 @@ def test_no_lspe_removes_the_heatmap_head_and_its_loss():
 def test_lspe_variants_train_end_to_end(encoding):
     cfg = tiny_model_cfg()
     cfg.lspe.semantic_encoding = encoding
-    model, losses, _, _, missing = _tiny_loss_and_outputs(cfg)
+    model, losses, _, _, missing = _tiny_loss_and_outputs(cfg, with_outputs=False)
     assert 'loss_heatmap' in losses and missing == []
 
 
