@@ -2,9 +2,12 @@
 """tools/model_converters/convert_official_hsdf_lane.py: mapping, refusals and loading.
 
 Uses the FPN architecture (the cheaper model); ``test_official_parity.py`` converts both and
-checks the converted weights numerically.
+checks the converted weights numerically. The conversion runs the tool as a subprocess; the
+runs it must refuse call its ``main`` in process (same exit status and message).
 """
+import contextlib
 import copy
+import io
 import os
 import subprocess
 import sys
@@ -39,6 +42,22 @@ def _run_tool(*args):
     env = dict(os.environ, PYTHONPATH=str(REPO_ROOT), OMP_NUM_THREADS='1')
     return subprocess.run([sys.executable, TOOL, *map(str, args)], cwd=REPO_ROOT, env=env,
                           capture_output=True, text=True, timeout=600)
+
+
+def _run_refused(*args) -> subprocess.CompletedProcess:
+    """The tool's ``main`` in this process, for the runs it must refuse: exit status and stderr
+    as a subprocess would give them (``sys.exit(message)``: status 1, message on stderr). The
+    ``converted`` fixture runs the tool as a real subprocess."""
+    stderr = io.StringIO()
+    code = 0
+    with contextlib.chdir(REPO_ROOT), contextlib.redirect_stderr(stderr):
+        try:
+            load_converter().main([str(arg) for arg in args])
+        except SystemExit as exit_:
+            code = exit_.code if isinstance(exit_.code, int) else 1
+            if not isinstance(exit_.code, (int, type(None))):
+                print(exit_.code, file=sys.stderr)
+    return subprocess.CompletedProcess(args, code, '', stderr.getvalue())
 
 
 @pytest.fixture(scope='module')
@@ -129,7 +148,7 @@ def test_paper_config_refuses_official_weights(converted):
     _, paper_model = _build(PAPER_FPN_CONFIG)
     with pytest.raises(RuntimeError, match='hsdf-lane_r50-fpn_8xb4-24e_openlane-1000_official'):
         load_checkpoint(paper_model, str(dst), map_location='cpu', strict=False)
-    proc = _run_tool(dst.parent / 'hsdflane_fpn.pth', dst.parent / 'x.pth', '--config',
+    proc = _run_refused(dst.parent / 'hsdflane_fpn.pth', dst.parent / 'x.pth', '--config',
                      PAPER_FPN_CONFIG)
     assert proc.returncode != 0 and 'model.lspe.geo_encoding' in proc.stderr
     assert not (dst.parent / 'x.pth').exists()
@@ -153,7 +172,7 @@ def test_rejects_non_official_checkpoints(official_fpn, fpn_model, tmp_path):
         convert_official_state_dict(incomplete, target, 'fpn')
     src = tmp_path / 'base_keys_as_fpn.pth'
     torch.save(dict(model_state={'model.bb.0.weight': torch.zeros(1)}), src)
-    proc = _run_tool(src, tmp_path / 'out.pth', '--arch', 'fpn')
+    proc = _run_refused(src, tmp_path / 'out.pth', '--arch', 'fpn')
     assert proc.returncode != 0 and "official 'base' model" in proc.stderr
     assert not (tmp_path / 'out.pth').exists()
 
@@ -266,7 +285,7 @@ def test_older_coord_embed_layout_refused_naming_the_keys(official_fpn, fpn_mode
     assert 'implicit_mlp.coord_embed.1.running_var' in message
     src = tmp_path / 'older.pth'
     torch.save(official_training_checkpoint(_older_layout(official_fpn)), src)
-    proc = _run_tool(src, tmp_path / 'out.pth')
+    proc = _run_refused(src, tmp_path / 'out.pth')
     assert proc.returncode != 0 and 'implicit_mlp.coord_embed.3.bias' in proc.stderr
     assert not (tmp_path / 'out.pth').exists()
 
@@ -282,12 +301,12 @@ def test_mmengine_checkpoints_refused_before_unpickling(converted, tmp_path):
                     message_hub=hub.state_dict()), trained)
     with pytest.raises(Exception):  # what the plain loader says about such a file
         torch.load(trained, weights_only=True)
-    proc = _run_tool(trained, tmp_path / 'out.pth')
+    proc = _run_refused(trained, tmp_path / 'out.pth')
     assert proc.returncode != 0 and 'trust-checkpoint' not in proc.stderr
     assert 'an mmengine checkpoint ("state_dict" + "meta", saved by mmengine' in proc.stderr
     assert f'python tools/test.py CONFIG {trained}' in proc.stderr
     dst, _ = converted
-    proc = _run_tool(dst, tmp_path / 'again.pth')
+    proc = _run_refused(dst, tmp_path / 'again.pth')
     assert proc.returncode != 0 and 'already converted' in proc.stderr
     assert not (tmp_path / 'out.pth').exists() and not (tmp_path / 'again.pth').exists()
 
