@@ -33,9 +33,10 @@ class _EpochLoop(BaseLoop):
 
 
 def _runner(tmp_path, epoch=3):
+    """A runner stand-in whose visualizer is the latest one the test made."""
     return SimpleNamespace(model=SimpleNamespace(bev_grid=GRID), epoch=epoch, iter=0,
                            _train_loop=_EpochLoop(), work_dir=str(tmp_path),
-                           timestamp='20260101')
+                           timestamp='20260101', visualizer=Visualizer.get_current_instance())
 
 
 def _samples(tmp_path, count):

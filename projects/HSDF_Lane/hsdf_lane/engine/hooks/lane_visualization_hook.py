@@ -10,7 +10,6 @@ from mmengine.hooks import Hook
 from mmengine.logging import print_log
 from mmengine.model import is_model_wrapper
 from mmengine.runner import BaseLoop, IterBasedTrainLoop
-from mmengine.visualization import Visualizer
 
 from ...evaluation.functional import frame_key
 from ...registry import HOOKS
@@ -77,7 +76,7 @@ class LaneVisualizationHook(Hook):
     def before_run(self, runner) -> None:
         if not (self.draw or self.show):
             return
-        visualizer = Visualizer.get_current_instance()
+        visualizer = runner.visualizer  # the runner's own, not the process's latest one
         if not isinstance(visualizer, Lane3DLocalVisualizer):
             raise TypeError('LaneVisualizationHook needs visualizer=dict(type='
                             f"'Lane3DLocalVisualizer', ...) in the config, got "
