@@ -17,26 +17,24 @@ prediction JSON ``DIR/predictions/<file_path>.json`` (the writer of
 ``OpenLaneMetric(format_only=True)``), which ``tools/eval_openlane.py --pred-dir
 DIR/predictions`` scores. See ``docs/inference_and_visualization.md``.
 
-The figures of ``docs/figures/`` (a frame of the synthetic validation split, the CPU-demo
-config, a short training run; training is not seeded, so another run draws other lanes)::
+The figures of ``docs/figures/`` (a frame of the synthetic validation split, the checkpoint of
+the main job, i.e. the CPU demo; training is not bit-reproducible across machines, so another
+run draws slightly other lanes)::
 
-    python tools/create_synthetic_openlane.py --out-dir data/synthetic_openlane \
-        --num-train 160 --num-val 8 --seed 0
+    bash tools/run_main_job.sh
     C=configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py
-    OMP_NUM_THREADS=1 python tools/train.py $C --work-dir work_dirs/demo_fig \
-        --cfg-options train_cfg.max_epochs=4
+    K=work_dirs/demo_synthetic/epoch_5.pth
     D=data/synthetic_openlane
     F=segment-5699413736014242451_8007_000_8027_000_with_camera_labels/158009080868553695
     # with GT (lanes of the annotation JSON, GT height map): lane3d_demo_synthetic_gt.png
     python demo/lane3d_demo.py $D/images/validation/$F.jpg $D/lane3d_1000/validation/$F.json \
-        $C work_dirs/demo_fig/epoch_4.pth --height-map $D/heightmap_validation/$F.npy \
-        --out-dir work_dirs/fig_gt
+        $C $K --height-map $D/heightmap_validation/$F.npy --out-dir work_dirs/fig_gt
     # without GT (only the camera of the JSON): lane3d_demo_synthetic_no_gt.png
     python demo/lane3d_demo.py $D/images/validation/$F.jpg $D/lane3d_1000/validation/$F.json \
-        $C work_dirs/demo_fig/epoch_4.pth --no-gt --out-dir work_dirs/fig_no_gt
+        $C $K --no-gt --out-dir work_dirs/fig_no_gt
     # random weights (no CHECKPOINT; --seed 0): lane3d_demo_synthetic_random_weights.png
     python demo/lane3d_demo.py $D/images/validation/$F.jpg $D/lane3d_1000/validation/$F.json \
-        $C --out-dir work_dirs/fig_random
+        $C --seed 0 --out-dir work_dirs/fig_random
 
 mmcv, mmengine and the plugin (torch) are imported after the arguments are parsed.
 """

@@ -2,10 +2,12 @@
 # Set up the environment (idempotent; reuses the cached mmcv wheel) and run the test suite.
 # Usage: bash tools/run_tests.sh [pytest args]: the arguments go to pytest as they are; without a
 # file or folder among them pytest collects setup.cfg's testpaths (tests/), with one only that
-# (bash tools/run_tests.sh tests/test_tools/test_cpu_demo.py -k budget).
+# (bash tools/run_tests.sh tests/test_apis/test_cpu_demo.py -k budget). The tests run in one
+# pytest-xdist worker per core (HSDF_TEST_WORKERS=N sets the number; -n 0 in the arguments runs
+# them in this process).
 set -euo pipefail
 REPO_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$REPO_ROOT"
 bash tools/setup_env.sh
 export PYTHONPATH="${REPO_ROOT}${PYTHONPATH:+:${PYTHONPATH}}"
-exec "${HSDF_PYTHON:-${REPO_ROOT}/.venv/bin/python}" -m pytest -q "$@"
+exec "${HSDF_PYTHON:-${REPO_ROOT}/.venv/bin/python}" -m pytest -q -n "${HSDF_TEST_WORKERS:-$(nproc)}" "$@"

@@ -1,6 +1,6 @@
 # The CPU demo (hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py) trained with geometric
 # augmentation: the training pipeline of ../_base_/datasets/synthetic-openlane_demo_geo-aug.py
-# (flip, scale/crop, camera pitch/roll with exact camera updates; docs/cpu_demo.md, "Geometric
+# (flip, scale/crop, camera pitch/roll with exact camera updates; docs/data_preparation.md, "Geometric
 # augmentation"). Everything else is the demo config's.
 # mmengine refuses two bases that share keys, so this file cannot inherit both the demo config
 # and that dataset base; it repeats the three transforms, and

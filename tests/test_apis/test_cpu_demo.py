@@ -174,6 +174,7 @@ def tiny_set(tmp_path_factory):
     return root
 
 
+@pytest.mark.slow
 def test_fixed_schedule_run_reports_its_schedule(tiny_set, tmp_path, capsys):
     args = TOOL['parse_args'](TINY + ['--data-root', str(tiny_set), '--work-dir',
                                       str(tmp_path), '--schedule', '2x2'])
@@ -200,11 +201,11 @@ def _dataset(root):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('budget', [150.0])
+@pytest.mark.parametrize('budget', [90.0])
 def test_time_budget_run_uses_85_to_100_percent(tiny_set, tmp_path, budget):
     """A fresh process on 8 training frames of the tiny set at batch 1: its imports, the
     Runner's set-up, the final evaluations and the end of the process are inside the budget,
-    which is about 2.5 times what they take on two busy cores (so that one iteration and one
+    which leaves room for some dozens of iterations after them (so that one iteration and one
     validation are a small part of it)."""
     env = dict(os.environ, PYTHONPATH=str(REPO_ROOT), OMP_NUM_THREADS='1')
     start = time.time()
@@ -219,7 +220,7 @@ def test_time_budget_run_uses_85_to_100_percent(tiny_set, tmp_path, budget):
     schedule = summary['schedule']
     assert schedule['source'] == f'sized to --time-budget {budget:.0f} s'
     # the process as a whole (its end included) uses 85-100 % of the budget
-    assert 0.85 * budget <= wall <= budget, (wall, schedule)
+    assert 0.85 * budget <= wall <= budget, (wall, schedule, proc.stdout[-1500:])
     assert schedule['budget_used'] <= wall / budget
     assert schedule['total_iters'] >= 2 and schedule['validations'] >= 1
     assert schedule['iters_per_pass'] == 8 and schedule['train_frames'] == 8

@@ -79,6 +79,7 @@ def test_missing_label_file_is_named(tmp_path):
         write_authors_apollo_splits(str(tmp_path))
 
 
+@pytest.mark.slow
 def test_create_data_authors_splits_and_splits_dir(tmp_path):
     root = str(tmp_path)
     lines = _write_label_file(root)

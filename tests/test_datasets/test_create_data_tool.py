@@ -3,6 +3,7 @@ import os.path as osp
 import subprocess
 import sys
 
+import pytest
 from lane_fixture_writer import apollo_record, write_apollo_frame, write_jsonl, write_openlane_frame
 
 from projects.HSDF_Lane.hsdf_lane.datasets import ApolloLaneDataset, OpenLaneDataset
@@ -19,6 +20,7 @@ def _run(*args):
                           timeout=120)
 
 
+@pytest.mark.slow
 def test_create_data_openlane_and_apollo(tmp_path):
     root = str(tmp_path)
     write_openlane_frame(root, 'training', 'segment-3_with_camera_labels', '11')
@@ -48,6 +50,7 @@ def test_create_data_openlane_and_apollo(tmp_path):
     assert dataset.get_data_info(0)['file_path'] == 'images/01/0000005.jpg'
 
 
+@pytest.mark.slow
 def test_create_data_reports_bad_frames(tmp_path):
     root = str(tmp_path)
     write_openlane_frame(root, 'training', 'segment-3_with_camera_labels', '11')

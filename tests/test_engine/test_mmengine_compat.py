@@ -69,6 +69,7 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_two_process_gloo_training(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO_ROOT), OMP_NUM_THREADS='1',
                CUDA_VISIBLE_DEVICES='')
@@ -127,6 +128,7 @@ def _probe(compat_value):
     return json.loads(line[len('PROBE '):]), proc.stdout + proc.stderr
 
 
+@pytest.mark.slow
 def test_import_applies_the_needed_fixes_and_logs_them_once():
     result, output = _probe(None)
     assert result['applied'] == needed_fixes()
@@ -139,6 +141,7 @@ def test_import_applies_the_needed_fixes_and_logs_them_once():
         assert ', '.join(result['applied']) in output
 
 
+@pytest.mark.slow
 def test_compat_env_zero_leaves_mmengine_untouched():
     result, output = _probe('0')
     assert result['applied'] == []

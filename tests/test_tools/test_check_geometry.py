@@ -25,6 +25,7 @@ def test_config_builds_the_view_transform_through_the_mmdet3d_registry(config):
     assert int(view_transform.sampler.sample_mask.sum()) == expected_valid
 
 
+@pytest.mark.slow
 def test_check_geometry_tool_reports_ok():
     proc = subprocess.run(
         [sys.executable, 'tools/check_geometry.py', CONFIGS[1],

@@ -112,6 +112,7 @@ def straight(data_root, tmp_path_factory):
     return work_dir
 
 
+@pytest.mark.slow
 def test_sigkill_mid_epoch_then_resume_with_a_corrupt_latest_equals_uninterrupted(
         tmp_path, data_root, straight):
     start = time.perf_counter()
@@ -152,6 +153,7 @@ def test_sigkill_mid_epoch_then_resume_with_a_corrupt_latest_equals_uninterrupte
     assert [r['loss'] for r in runs[1][1]] == straight_loss[ITERS_PER_EPOCH:]
 
 
+@pytest.mark.slow
 def test_nan_loss_stops_training_naming_the_term_and_files(tmp_path, data_root):
     work_dir = tmp_path / 'nan'
     proc = _run(_train_cmd(work_dir, data_root, max_epochs=1,
@@ -173,6 +175,7 @@ def _copy_with_broken_image(data_root, tmp_path):
     return root, image
 
 
+@pytest.mark.slow
 def test_two_gloo_ranks_one_meets_a_bad_frame_the_job_fails_fast(tmp_path, data_root):
     root, image = _copy_with_broken_image(data_root, tmp_path)
     start = time.perf_counter()
@@ -196,6 +199,7 @@ def _metrics(work_dir):
     return records[0]
 
 
+@pytest.mark.slow
 def test_two_process_evaluation_equals_one_process_on_an_odd_set(tmp_path, data_root, straight):
     checkpoint = str(straight / 'epoch_1.pth')
     options = ['--cfg-options', *_options(data_root, 1)]

@@ -86,6 +86,7 @@ def test_table_rows_and_missing_values():
                               'n/a']
 
 
+@pytest.mark.slow
 def test_run_on_a_tiny_set_and_its_shifted_split(tmp_path, capsys):
     """About 6 s on 2 cores (in this process): 4 training / 4 validation / 2 shifted frames at
     192 x 128, a randomly initialised demo model."""

@@ -174,6 +174,7 @@ def test_browse_dataset(synthetic, tmp_path):
     assert red.sum() > 50
 
 
+@pytest.mark.slow
 def test_test_py_show_dir(synthetic, tmp_path):
     from projects.HSDF_Lane.hsdf_lane.apis import init_lane_model
     torch.manual_seed(0)

@@ -13,8 +13,10 @@ and ``$DOWNLOADS`` pointing at stand-ins:
   ``tests/data/official_model``.
 
 The download lines (``huggingface-cli``, ``git clone``) are checked against the expected text
-and not run (their stand-ins are in place). Shell lines run as written; every ``python tools/``
-line runs as written plus small-run options (one training iteration on one frame, loaders in
+and not run (their stand-ins are in place). Shell lines run as written in ``bash``; every
+``python tools/`` line runs its script in this process (``runpy``, the command's ``sys.argv``,
+working directory and environment; the imports are paid once, not per command) as written plus
+small-run options (one training iteration on one frame, loaders in
 process, ``epoch_24.pth`` / ``epoch_100.pth`` read as ``epoch_1.pth``, the ``*_official`` test
 on one frame), and the paper configs the page names are those configs with the small model of
 the CPU demo swapped in (grid 1 m, input 192 x 288; the ``*_official`` config is the real one,
@@ -30,6 +32,8 @@ import json
 import os
 import os.path as osp
 import re
+import runpy
+import shlex
 import shutil
 import subprocess
 import sys
@@ -154,6 +158,29 @@ def make_stand_ins(tmp: Path):
     return openlane, downloads
 
 
+def run_in_process(command: str, cwd: Path, env: dict, capfd) -> str:
+    """Run ``python tools/X.py ARGS`` as ``__main__`` of this process; return its output."""
+    saved_env, saved_cwd, saved_argv = dict(os.environ), os.getcwd(), sys.argv
+    os.environ.update(env)
+    words = shlex.split(os.path.expandvars(command))
+    assert words[0] == 'python', command
+    capfd.readouterr()
+    try:
+        os.chdir(cwd)
+        sys.argv = words[1:]
+        try:
+            runpy.run_path(words[1], run_name='__main__')
+        except SystemExit as stop:
+            assert stop.code in (0, None), (command, stop.code, capfd.readouterr())
+    finally:
+        sys.argv = saved_argv
+        os.chdir(saved_cwd)
+        os.environ.clear()
+        os.environ.update(saved_env)
+    captured = capfd.readouterr()
+    return captured.out + captured.err
+
+
 def new_metrics(work_dir: Path, before: set) -> dict:
     """The metrics record of the test run that wrote a new ``<ts>/<ts>.json`` in ``work_dir``."""
     files = set(glob.glob(str(work_dir / '*' / '*.json'))) - before
@@ -164,7 +191,7 @@ def new_metrics(work_dir: Path, before: set) -> dict:
 
 
 @pytest.mark.slow
-def test_real_data_page_runs_as_written(tmp_path):
+def test_real_data_page_runs_as_written(tmp_path, capfd):
     lines = page_lines()
     assert {line.split('=')[0] for line in lines if re.match(r'^[A-Z]+=', line)} == {
         'OPENLANE', 'DOWNLOADS'}
@@ -194,13 +221,17 @@ def test_real_data_page_runs_as_written(tmp_path):
             for split in ('training', 'validation'):
                 os.rename(openlane / f'heightmap_{split}', tmp_path / f'moved_{split}')
         before = set(glob.glob(str(work_dir / '*' / '*.json'))) if work_dir else set()
-        done = subprocess.run(['bash', '-c', f'set -euo pipefail; {command}'], cwd=checkout,
-                              env=env, capture_output=True, text=True, timeout=1200)
-        assert done.returncode == 0, (line, done.stdout[-3000:], done.stderr[-3000:])
+        if tool:
+            output = run_in_process(command, checkout, env, capfd)
+        else:
+            done = subprocess.run(['bash', '-c', f'set -euo pipefail; {command}'], cwd=checkout,
+                                  env=env, capture_output=True, text=True, timeout=1200)
+            assert done.returncode == 0, (line, done.stdout[-3000:], done.stderr[-3000:])
+            output = done.stdout + done.stderr
         if '--lanes-only' in line:
             for split in ('training', 'validation'):
                 os.rename(tmp_path / f'moved_{split}', openlane / f'heightmap_{split}')
-        outputs[line] = done.stdout + done.stderr
+        outputs[line] = output
         if tool and tool.group(1) == 'test.py' and '--format-only' not in line:
             metrics[line] = new_metrics(work_dir, before)
     by_text = lambda *words: [key for key in outputs if all(w in key for w in words)]  # noqa

@@ -38,6 +38,7 @@ def _maps(root, split):
     return [(path.relative_to(root / f'heightmap_{split}'), np.load(path)) for path in paths]
 
 
+@pytest.mark.slow
 def test_run_on_the_validation_split_and_its_camera_split(tmp_path, capsys):
     """About 10 s on 2 cores (in this process): 2 validation frames at 192 x 128, a randomly
     initialised demo model."""

@@ -3,6 +3,7 @@
 import socket
 
 import numpy as np
+import pytest
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
@@ -48,6 +49,7 @@ def run_rank(rank, world_size, port, queue):
     dist.destroy_process_group()
 
 
+@pytest.mark.slow
 def test_two_ranks_give_the_single_process_metrics():
     single = OpenLaneMetric()
     single.process({}, make_samples())

@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""Camera bookkeeping shared by the geometric augmentations (docs/cpu_demo.md, "Geometric
+"""Camera bookkeeping shared by the geometric augmentations (docs/data_preparation.md, "Geometric
 augmentation").
 
 Pixel convention: OpenCV centres (pixel ``i`` is centred at ``u = i``), the convention of
