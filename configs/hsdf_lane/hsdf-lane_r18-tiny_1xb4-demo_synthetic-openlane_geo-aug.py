@@ -1,7 +1,7 @@
 # The CPU demo (hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py) trained with geometric
 # augmentation: the training pipeline of ../_base_/datasets/synthetic-openlane_demo_geo-aug.py
-# (flip, scale/crop, camera pitch/roll with exact camera updates; docs/data_preparation.md, "Geometric
-# augmentation"). Everything else is the demo config's.
+# (flip, scale/crop, camera pitch/roll with exact camera updates; docs/data_preparation.md,
+# "Geometric augmentation"). Everything else is the demo config's.
 # mmengine refuses two bases that share keys, so this file cannot inherit both the demo config
 # and that dataset base; it repeats the three transforms, and
 # tests/test_configs/test_geo_aug_configs.py checks that both resolve to the same pipeline.

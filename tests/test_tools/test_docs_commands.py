@@ -144,8 +144,8 @@ def test_expand_usage_and_variables():
 def test_a_wrong_option_fails(monkeypatch):
     with pytest.raises(SystemExit):
         parse_only(REPO_ROOT / 'tools' / 'eval_apollo.py', ['--no-such-option'], monkeypatch)
-    parsed = parse_only(REPO_ROOT / 'tools' / 'eval_apollo.py',
-                        ['--gt-file', 'g.json', '--pred-file', 'p.json', '--out', 'o.json'], monkeypatch)
+    argv = ['--gt-file', 'g.json', '--pred-file', 'p.json', '--out', 'o.json']
+    parsed = parse_only(REPO_ROOT / 'tools' / 'eval_apollo.py', argv, monkeypatch)
     assert parsed.gt_file == 'g.json'
 
 

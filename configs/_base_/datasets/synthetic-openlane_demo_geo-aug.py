@@ -1,9 +1,9 @@
 # The CPU demo's dataset base (synthetic-openlane_demo.py) with geometric augmentation in the
 # training pipeline: horizontal flip, random scale/crop and a small camera pitch/roll, each with
-# an exact update of K, ground2cam, lanes, labels and height map (docs/data_preparation.md, "Geometric
-# augmentation"). They run on the file image after the height map is loaded and before
-# LaneResize, so LaneResize records the augmented K as ori_intrinsic and the 2D targets follow
-# the augmented image exactly. Validation and test pipelines are unchanged.
+# an exact update of K, ground2cam, lanes, labels and height map (docs/data_preparation.md,
+# "Geometric augmentation"). They run on the file image after the height map is loaded and
+# before LaneResize, so LaneResize records the augmented K as ori_intrinsic and the 2D targets
+# follow the augmented image exactly. Validation and test pipelines are unchanged.
 _base_ = ['./synthetic-openlane_demo.py']
 geo_aug_transforms = [
     dict(type='LaneRandomFlip', bev_grid={{_base_.bev_grid}}, prob=0.5),
