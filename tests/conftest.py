@@ -26,8 +26,9 @@ def pytest_configure(config):
 
 def pytest_collection_modifyitems(config, items):
     """The ``slow`` tests (end-to-end runs of tens of seconds) first, the rest in file order:
-    spread over several workers, the long tests then do not end the run on one worker while
-    the others wait."""
+    handed out one at a time to several workers (``tools/run_tests.sh``: ``--dist loadgroup``),
+    the long tests then spread over them and none ends the run on one worker while the others
+    wait."""
     items.sort(key=lambda item: item.get_closest_marker('slow') is None)
 
 

@@ -201,7 +201,7 @@ def _dataset(root):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('budget', [90.0])
+@pytest.mark.parametrize('budget', [60.0])
 def test_time_budget_run_uses_85_to_100_percent(tiny_set, tmp_path, budget):
     """A fresh process on 8 training frames of the tiny set at batch 1: its imports, the
     Runner's set-up, the final evaluations and the end of the process are inside the budget,

@@ -15,6 +15,9 @@ from official_model_fixture import fixture_cameras, fixture_image, load_fixture
 
 from projects.HSDF_Lane.hsdf_lane.structures.lane_data_sample import LaneDataSample
 
+# one pytest-xdist worker runs every test of the session's official models (built once there)
+pytestmark = pytest.mark.xdist_group('official_models')
+
 # official output name -> ours
 OUTPUTS = dict(seg='seg', emb='embedding', offset='offset', heightmap='height',
                lane_heatmap='heatmap')

@@ -28,6 +28,9 @@ from projects.HSDF_Lane.hsdf_lane.models.utils.official_geometry import (
 from projects.HSDF_Lane.hsdf_lane.models.utils.official_conversion import default_config
 from projects.HSDF_Lane.hsdf_lane.registry import MODELS
 
+# one pytest-xdist worker runs every test of the session's official models (built once there)
+pytestmark = pytest.mark.xdist_group('official_models')
+
 TOOL = 'tools/model_converters/convert_official_hsdf_lane.py'
 PAPER_FPN_CONFIG = 'configs/hsdf_lane/hsdf-lane_r50-fpn_8xb4-24e_openlane-1000.py'
 

@@ -30,6 +30,9 @@ import torch
 from projects.HSDF_Lane.synthetic_openlane import generate_synthetic_openlane
 from projects.HSDF_Lane.hsdf_lane.engine.mmengine_compat import load_local_checkpoint
 
+# one pytest-xdist worker runs this file (its module fixtures train once there)
+pytestmark = pytest.mark.xdist_group('crash_resume')
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG = 'configs/hsdf_lane/hsdf-lane_r18-tiny_1xb4-demo_synthetic-openlane.py'
 ITERS_PER_EPOCH = 6

@@ -31,6 +31,9 @@ import torch
 from mmcv.ops.multi_scale_deform_attn import multi_scale_deformable_attn_pytorch
 from official_model_fixture import load_fixture
 
+# one pytest-xdist worker runs every test of the session's official models (built once there)
+pytestmark = pytest.mark.xdist_group('official_models')
+
 TOLERANCE = 1e-4
 OUTPUTS = ('seg', 'emb', 'offset', 'heightmap', 'seg2d', 'emb2d', 'lane_heatmap', 'sdf_all',
            'z_all')

@@ -30,6 +30,9 @@ from projects.HSDF_Lane.hsdf_lane.models.utils.official_checkpoint import RELEAS
 from projects.HSDF_Lane.hsdf_lane.models.utils.official_conversion import convert
 from projects.HSDF_Lane.hsdf_lane_core.camera_frames import apollo_ground2cam, scale_intrinsic
 
+# one pytest-xdist worker runs every test of the session's official models (built once there)
+pytestmark = pytest.mark.xdist_group('official_models')
+
 TOLERANCE = 1e-4
 RELEASED_NAME = 'hsdflane_apollo_standard.pth'
 FULL = ('seg', 'emb', 'offset', 'heightmap', 'lane_heatmap')
