@@ -4,7 +4,7 @@
 The steps are :func:`projects.HSDF_Lane.hsdf_lane.apis.cpu_demo.run` (docs/cpu_demo.md): the set
 and its style-shifted validation split ``validation_shifted`` (unless ``--no-shifted``), the
 training (the config's schedule, ``--schedule EPOCHSxITERS``, or ``--time-budget``: an
-iteration-based schedule stopped at the deadline with the learning rate annealed over it), the
+iteration-based schedule stopped at the budget's end with the learning rate annealed over it), the
 evaluation of both splits beside the flat-ground baseline, a table and
 ``<work_dir>/summary.json``.
 

@@ -23,11 +23,11 @@ import re
 import runpy
 import shlex
 import sys
-import warnings
 from pathlib import Path
 from typing import Dict, List, Tuple
 
 import pytest
+from in_process_tool import run_in_process
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 PAGES = sorted((REPO_ROOT / 'docs').glob('*.md')) + [REPO_ROOT / 'README.md']
@@ -156,25 +156,6 @@ def figure_commands() -> List[str]:
     return block_commands(f'```bash\n{block}```')
 
 
-def run_script(line: str, capfd) -> Tuple[str, List[str]]:
-    """Run ``python SCRIPT ARGS`` as ``__main__`` of this process (cwd: the repository); return
-    its output and the texts of the warnings it raised."""
-    words = shlex.split(line)
-    saved_argv = sys.argv
-    capfd.readouterr()
-    with warnings.catch_warnings(record=True) as raised:
-        warnings.simplefilter('always')
-        try:
-            sys.argv = words[1:]
-            runpy.run_path(words[1], run_name='__main__')
-        except SystemExit as stop:
-            assert stop.code in (0, None), (line, stop.code, capfd.readouterr())
-        finally:
-            sys.argv = saved_argv
-    captured = capfd.readouterr()
-    return captured.out + captured.err, [str(item.message) for item in raised]
-
-
 @pytest.mark.slow
 def test_figure_commands_run_as_written(tmp_path, monkeypatch, capfd):
     """The figure commands of docs/inference_and_visualization.md as written, in this process,
@@ -210,7 +191,7 @@ def test_figure_commands_run_as_written(tmp_path, monkeypatch, capfd):
     assert len(demo_lines) == 3
     counts = []
     for line in demo_lines + demo_lines[-1:]:  # the random-weight figure twice
-        output, raised = run_script(line, capfd)
+        output, raised = run_in_process(line, capfd)
         assert not [text for text in raised if 'constrained_layout' in text], (line, raised)
         out_dir = Path(re.search(r'--out-dir (\S+)', line).group(1))
         assert len(list(out_dir.glob('*.png'))) == 1, line

@@ -32,8 +32,6 @@ import json
 import os
 import os.path as osp
 import re
-import runpy
-import shlex
 import shutil
 import subprocess
 import sys
@@ -47,6 +45,7 @@ from mmengine.config import Config
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO_ROOT / 'tests' / 'test_datasets'))
+from in_process_tool import run_in_process  # noqa: E402
 from lane_fixture_writer import apollo_record, write_apollo_frame  # noqa: E402
 from official_model_fixture import (official_training_checkpoint,  # noqa: E402
                                     rebuild_official_state_dict)
@@ -158,29 +157,6 @@ def make_stand_ins(tmp: Path):
     return openlane, downloads
 
 
-def run_in_process(command: str, cwd: Path, env: dict, capfd) -> str:
-    """Run ``python tools/X.py ARGS`` as ``__main__`` of this process; return its output."""
-    saved_env, saved_cwd, saved_argv = dict(os.environ), os.getcwd(), sys.argv
-    os.environ.update(env)
-    words = shlex.split(os.path.expandvars(command))
-    assert words[0] == 'python', command
-    capfd.readouterr()
-    try:
-        os.chdir(cwd)
-        sys.argv = words[1:]
-        try:
-            runpy.run_path(words[1], run_name='__main__')
-        except SystemExit as stop:
-            assert stop.code in (0, None), (command, stop.code, capfd.readouterr())
-    finally:
-        sys.argv = saved_argv
-        os.chdir(saved_cwd)
-        os.environ.clear()
-        os.environ.update(saved_env)
-    captured = capfd.readouterr()
-    return captured.out + captured.err
-
-
 def new_metrics(work_dir: Path, before: set) -> dict:
     """The metrics record of the test run that wrote a new ``<ts>/<ts>.json`` in ``work_dir``."""
     files = set(glob.glob(str(work_dir / '*' / '*.json'))) - before
@@ -222,7 +198,7 @@ def test_real_data_page_runs_as_written(tmp_path, capfd):
                 os.rename(openlane / f'heightmap_{split}', tmp_path / f'moved_{split}')
         before = set(glob.glob(str(work_dir / '*' / '*.json'))) if work_dir else set()
         if tool:
-            output = run_in_process(command, checkout, env, capfd)
+            output, _ = run_in_process(command, capfd, checkout, env)
         else:
             done = subprocess.run(['bash', '-c', f'set -euo pipefail; {command}'], cwd=checkout,
                                   env=env, capture_output=True, text=True, timeout=1200)

@@ -5,7 +5,7 @@
 style-shifted validation split unless it exists (or ``no_shifted``); (2) trains the demo config
 with the mmengine Runner: the config's schedule, a fixed ``EPOCHSxITERS`` schedule
 (:func:`apply_fixed_schedule`), or with a time budget an ``IterBasedTrainLoop`` that
-:class:`~projects.HSDF_Lane.hsdf_lane.engine.hooks.TimeBudgetHook` stops at the deadline with the
+:class:`~projects.HSDF_Lane.hsdf_lane.engine.hooks.TimeBudgetHook` stops when the budget ends, the
 learning rate annealed over it (:func:`apply_time_budget`); (3) scores the final checkpoint on
 the validation split (its last in-loop validation) and on the shifted split (the Runner's test
 loop) with the OpenLane and height-map metrics beside the flat-ground baseline (every height 0,

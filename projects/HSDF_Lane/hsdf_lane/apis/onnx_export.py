@@ -9,7 +9,8 @@
   that :func:`export_onnx` writes (inputs ``images`` (B, 3, H, W), ``intrinsic`` (B, 3, 3),
   ``ground2cam`` (B, 4, 4); outputs ``seg``, ``embedding``, ``offset``, ``height``, each
   (B, k, H_bev, W_bev));
-* :class:`OnnxLaneDetector`: onnxruntime session + the config's NumPy ``LanePostProcessor``;
+* :class:`OnnxLaneDetector`: the exported model in onnxruntime + the config's NumPy
+  ``LanePostProcessor``;
 * :func:`verify`: onnxruntime against PyTorch on seeded inputs, lanes after post-processing
   and latencies.
 """
@@ -120,9 +121,9 @@ def export_onnx(model: nn.Module, path: str, batch_size: int = 1, opset: int = 1
 
 
 class OnnxLaneDetector:
-    """onnxruntime session + the config's ``LanePostProcessor``: images -> 3D lanes.
+    """The exported model in onnxruntime + the config's ``LanePostProcessor``: images -> 3D lanes.
 
-    The post-processing step is plain NumPy: the session's four output arrays go straight into
+    The post-processing step is plain NumPy: the four output arrays of onnxruntime go straight into
     ``LanePostProcessor.__call__``, which returns one ``InstanceData`` per image (``points``
     list of (n, 3) ground-frame arrays, ``scores``, ``labels``), as ``pred_lanes_3d`` of
     ``HSDFLane.predict``.
@@ -137,7 +138,7 @@ class OnnxLaneDetector:
         import onnxruntime
         options = onnxruntime.SessionOptions()
         options.intra_op_num_threads = threads
-        self.session = onnxruntime.InferenceSession(onnx_path, options,
+        self.runtime = onnxruntime.InferenceSession(onnx_path, options,
                                                     providers=['CPUExecutionProvider'])
         self.post_processor = TASK_UTILS.build(post_processor)
 
@@ -146,7 +147,7 @@ class OnnxLaneDetector:
         """The BEV maps {seg, embedding, offset, height} of a batch (float32 arrays)."""
         feeds = {name: np.ascontiguousarray(value, dtype=np.float32)
                  for name, value in zip(INPUT_NAMES, (images, intrinsic, ground2cam))}
-        return dict(zip(OUTPUT_NAMES, self.session.run(list(OUTPUT_NAMES), feeds)))
+        return dict(zip(OUTPUT_NAMES, self.runtime.run(list(OUTPUT_NAMES), feeds)))
 
     def __call__(self, images: np.ndarray, intrinsic: np.ndarray,
                  ground2cam: np.ndarray) -> List[InstanceData]:

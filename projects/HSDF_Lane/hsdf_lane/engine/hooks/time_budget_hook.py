@@ -1,5 +1,5 @@
 # Copyright (c) HSDF-Lane contributors. Licensed under the Apache License 2.0.
-"""``TimeBudgetHook``: train until a wall-clock deadline, the learning rate annealed over it."""
+"""``TimeBudgetHook``: train until a wall-clock budget ends, the learning rate annealed over it."""
 import math
 import time
 from typing import List, Optional
@@ -16,7 +16,7 @@ VAL_FRAME_COST = 0.5
 
 @HOOKS.register_module()
 class TimeBudgetHook(Hook):
-    """Size an ``IterBasedTrainLoop`` to a wall-clock deadline while it runs.
+    """Size an ``IterBasedTrainLoop`` to a wall-clock budget while it runs.
 
     Before every iteration the hook re-plans the total number of iterations from what is left
     until ``end_time`` and the measured costs: the mean seconds per iteration over the last
